@@ -206,12 +206,20 @@ def inter_member(
     r = np.abs(d)
     if np.isfinite(d_c):
         mask &= r < d_c
-    lower = np.triu(np.ones((n, n), bool), 1)  # i < j: +x for the lower index when coincident
-    d = np.where(r > 0, d, np.where(lower, 1.0, -1.0))
-    r = np.where(r > 0, r, 1.0)
-    gap = np.maximum(r - d_0, gap_min_m)
-    g = np.where(mask, 1.0 / (r * gap * gap), 0.0)
-    return k_m * np.sum(g * d, axis=1)
+    coincident = mask & (r == 0)
+    if coincident.any():  # i < j: +x for the lower index, −x for the higher
+        lower = np.triu(np.ones((n, n), bool), 1)
+        d = np.where(coincident, np.where(lower, 1.0, -1.0), d)
+        r = np.where(coincident, 1.0, r)
+    r[~mask] = np.inf  # drops self and unheard/out-of-range pairs: g = 1/(r·gap²) → 0
+    gap = r - d_0
+    np.maximum(gap, gap_min_m, out=gap)
+    gap *= gap
+    gap *= r
+    g = np.divide(k_m, gap)
+    fx = np.einsum("ij,ij->i", g, d.real)
+    fy = np.einsum("ij,ij->i", g, d.imag)
+    return fx + 1j * fy
 
 
 def _inter_member_kdtree(

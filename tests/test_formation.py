@@ -1,0 +1,213 @@
+"""The two-stage controller's state machine and the thesis' propositions in the point-mass world."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from swarmlink import metrics
+from swarmlink.contour import Contour
+from swarmlink.errors import ParameterError
+from swarmlink.formation import (
+    STAGE_COHESIVE,
+    STAGE_FORMATION,
+    STAGE_FROZEN,
+    Area,
+    Formation,
+    FormationParams,
+    PeerTable,
+    check_step,
+)
+from swarmlink.refsim import FreeFall, Realism, RefSimConfig, simulate
+from swarmlink.reproduce import ch3, ch4
+
+CIRCLE = Contour.appendix_i(2, 1, 0.0, 100)  # radius 100 m about 0
+P = FormationParams(k_A1=0.01, k_A2=0.01, k_R2=1e3, k_M=1e4, k_F=20.0, m=1.0)
+
+
+def test_params_are_validated_by_name():
+    with pytest.raises(ParameterError, match="k_M=-1"):
+        P.with_(k_M=-1)
+    with pytest.raises(ParameterError, match="m=0"):
+        P.with_(m=0)
+    with pytest.raises(ParameterError, match=r"d_0=5.* below d_c=5"):
+        P.with_(d_0=5, d_c=5)
+    with pytest.raises(ParameterError, match="N = 0"):
+        Formation([Area(CIRCLE, P)], np.array([], int))
+    with pytest.raises(ParameterError, match=r"dt_s=1\.0 is too coarse"):
+        check_step(P, 1.0)
+    with pytest.raises(ValueError, match=r"z\[1\] is not finite"):
+        Formation.single(CIRCLE, P, 2).control(np.array([0j, np.nan]), np.zeros(2))
+
+
+def test_stage_latch_is_swarm_wide_and_never_goes_back():
+    f = Formation.single(CIRCLE, P, 3)
+    z_out = np.array([500 + 0j, 10 + 0j, -10 + 0j])
+    f.control(z_out, np.zeros(3))
+    assert np.all(f.stage == STAGE_COHESIVE)  # one unit outside r_c keeps everybody in stage 1
+    z_in = np.array([20 + 0j, 10 + 0j, -10 + 0j])
+    f.control(z_in, np.zeros(3))
+    assert np.all(f.stage == STAGE_FORMATION)
+    f.control(z_out, np.zeros(3))
+    assert np.all(f.stage == STAGE_FORMATION)  # Remark 4.2.1
+
+
+def test_partial_knowledge_switch_rule():
+    f = Formation.single(CIRCLE, P, 3)
+    z = np.array([20 + 0j, 10 + 0j, 500 + 0j])  # unit 2 is still far out
+    known = np.broadcast_to(z, (3, 3)).copy()
+    mask = np.ones((3, 3), bool)
+    mask[0, 2] = False  # unit 0 has not heard unit 2
+    f.control(z, np.zeros(3), known=known, known_mask=mask)
+    assert f.stage.tolist() == [STAGE_COHESIVE] * 3  # unit 0 knows only 2 of 3 < quorum 1.0
+    f2 = Formation.single(CIRCLE, P, 3, switch_quorum=0.6)
+    f2.control(z, np.zeros(3), known=known, known_mask=mask)
+    assert f2.stage.tolist() == [STAGE_FORMATION, STAGE_COHESIVE, STAGE_COHESIVE]
+    f2.control(z, np.zeros(3), known=known, known_mask=mask)
+    # unit 0's switch travels with its position: units 1 and 2 hear it and follow
+    assert f2.stage.tolist() == [STAGE_FORMATION] * 3
+
+
+def test_freeze_stops_the_formation_forces():
+    f = Formation.single(CIRCLE, P.with_(two_stage=False), 2, freeze_alt_m=500.0)
+    z, v = np.array([20 + 0j, -30 + 5j]), np.array([1 + 1j, 0j])
+    u = f.control(z, v, alt_m=np.array([900.0, 800.0]))
+    assert np.abs(u + P.k_F * v).max() > 1.0  # formation forces act
+    u = f.control(z, v, alt_m=np.array([900.0, 499.0]))
+    assert f.frozen and np.all(f.stage == STAGE_FROZEN)
+    assert np.allclose(u, -P.k_F * v)  # damping only: relative positions freeze
+
+
+def test_added_units_join_the_current_stage_and_lost_units_feel_nothing():
+    f = Formation.single(CIRCLE, P.with_(two_stage=False), 2)
+    ids = f.add_units(0, 2)
+    assert ids.tolist() == [2, 3] and np.all(f.stage == STAGE_FORMATION)
+    f.remove_units([1])
+    u = f.control(np.array([10 + 0j, 20 + 0j, -20 + 0j, 40j]), np.zeros(4))
+    assert u[1] == 0 and np.all(u[[0, 2, 3]] != 0)
+
+
+def test_peer_table_ages_out():
+    t = PeerTable(3, age_limit_s=2.0)
+    t.hear(
+        np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]], bool), np.array([1 + 0j, 2 + 0j, 3 + 0j]), 10.0
+    )
+    z, mask = t.view(11.0)
+    assert mask.tolist() == [[False, True, False], [True, False, False], [False, False, False]]
+    assert z[0, 1] == 2
+    assert not t.view(12.5)[1].any()
+
+
+def test_prop_3_2_2_centre_of_mass_moves_straight_to_z_c():
+    cfg = ch3.x_swarm_run()
+    res = simulate(cfg)
+    c = cfg.areas[0].contour
+    n_in = np.array([c.winding_number(z).sum() for z in res.z])
+    outside = np.flatnonzero(n_in == 0)
+    zcm = res.z[outside].mean(axis=1)
+    start, goal = zcm[0], c.centroid
+    direction = (goal - start) / abs(goal - start)
+    off_line = np.abs(np.imag((zcm - start) * np.conj(direction)))
+    assert outside.size > 10
+    assert off_line.max() < 0.01 * abs(goal - start)
+    # and it moves towards z_c: |ε| decreases monotonically while all are outside
+    assert np.all(np.diff(np.abs(zcm - goal)) <= 1e-9)
+
+
+@pytest.mark.parametrize("a", [4, 6])
+def test_prop_3_2_6_single_unit_settles_where_symmetry_axes_cross(a):
+    cfg = ch3.symmetric_single(a)
+    res = simulate(cfg)
+    assert abs(res.z[-1, 0] - cfg.areas[0].contour.centroid) < 0.01 * 60  # 1 % of d
+
+
+def test_chapter_3_four_units_inside_and_still_within_600_steps():
+    res = simulate(ch3.four_units())
+    assert res.t_s.size == 601
+    assert metrics.inside_fraction(ch3.shape_3_3(), res.z[-1]) == 1.0
+    assert ch3.settle_step(res) <= 600
+    assert np.nanmax(res.speed[-1]) < 0.01 * np.nanmax(res.speed)
+
+
+@pytest.mark.parametrize("realistic", [False, True])
+def test_sec_4_5_1_all_inside_at_touchdown_from_4500_m(realistic):
+    cfg = ch4.single_target(realistic)
+    res = simulate(cfg)
+    shape = cfg.areas[0].contour
+    assert len(res.touchdowns) == 34
+    assert metrics.inside_fraction(shape, res.final_z) == 1.0
+    (sw,) = res.switches
+    bound = ch4.bound_for(cfg)
+    h_corr = ch4._alt(bound.corrected_s)
+    # the switch happens high enough: travel to the switch is below the corrected release bound
+    assert 0 < sw.travel_m < h_corr
+    assert sw.alt_m == pytest.approx(4500 - sw.travel_m)
+    if realistic:  # noise, drag and 2 g delay the switch (thesis: 757 m → 1584 m)
+        ideal = simulate(ch4.single_target(False)).switches[0].travel_m
+        assert sw.travel_m > ideal
+
+
+def test_sec_4_5_4_shape_change_reforms_inside():
+    cfg = ch4.shape_transition()
+    res = simulate(cfg)
+    tri = cfg.events[0].contour
+    assert metrics.inside_fraction(tri, res.final_z) == 1.0
+    before = np.searchsorted(res.t_s, 149.0)
+    assert (
+        metrics.inside_fraction(cfg.areas[0].contour, res.z[before]) == 1.0
+    )  # was in the heptagon
+
+
+@pytest.mark.parametrize("kind,n_final", [("add", 26), ("remove", 14)])
+def test_sec_4_5_5_redistributes_with_every_unit_inside(kind, n_final):
+    cfg = ch4.add_remove(kind)
+    res = simulate(cfg)
+    fz = res.final_z[~np.isnan(res.final_z)]
+    assert fz.size == n_final
+    assert metrics.inside_fraction(cfg.areas[0].contour, fz) == 1.0
+
+
+@pytest.mark.parametrize("case", ["a", "b"])
+def test_sec_4_4_3_no_unit_ever_inside_an_obstacle(case):
+    cfg, obstacles, target = ch4.obstacle_case(case)
+    res = simulate(dataclasses.replace(cfg, record_every=1))
+    assert ch4.entered_obstacle(res, obstacles) == 0
+    assert metrics.inside_fraction(target, res.z[-1]) == 1.0
+
+
+def test_refsim_is_seeded_and_bad_config_is_named():
+    base = ch4.single_target(True)
+    short = dataclasses.replace(base, release_alt_m=600.0)
+    a, b = simulate(short), simulate(short)
+    assert np.array_equal(a.final_z, b.final_z)
+    c = simulate(dataclasses.replace(short, seed=99))
+    assert not np.array_equal(a.final_z, c.final_z)  # GPS noise is drawn from the seed
+    with pytest.raises(ParameterError, match="N = 0"):
+        RefSimConfig(base.areas, np.array([], complex), np.array([], int))
+    with pytest.raises(ParameterError, match=r"z0\[1\] is not finite"):
+        RefSimConfig(base.areas, np.array([0j, np.nan]), np.zeros(2, int))
+    with pytest.raises(ParameterError, match="packet_loss"):
+        Realism(packet_loss=1.5)
+    with pytest.raises(ParameterError, match="both release_alt_m and vertical"):
+        RefSimConfig(base.areas, np.array([0j]), np.zeros(1, int), release_alt_m=100.0)
+
+
+def test_packet_loss_still_lands_inside():
+    cfg = dataclasses.replace(
+        ch4.single_target(False), realism=Realism(packet_loss=0.3, peer_age_limit_s=2.0)
+    )
+    res = simulate(cfg)
+    assert metrics.inside_fraction(cfg.areas[0].contour, res.final_z) == 1.0
+    assert res.switches  # the switch spreads even when some broadcasts are lost
+
+
+def test_vertical_free_fall_matches_4_3_33():
+    cfg = ch4.single_target(False)
+    res = simulate(cfg)
+    t_land = res.touchdowns[0].t_s
+    from swarmlink import analysis
+
+    t_exact = analysis.free_fall_time(
+        4500.0, FreeFall().m, FreeFall().rho, FreeFall().A_r, FreeFall().C_d
+    )
+    assert abs(t_land - t_exact) <= cfg.dt_s  # touchdown is detected within one step

@@ -1,0 +1,65 @@
+"""`swarmlink reproduce`: every SPEC §8 row is registered, and a run writes its report row and PNG."""
+
+from pathlib import Path
+
+import pytest
+
+from swarmlink.cli import main
+from swarmlink.reproduce import load_runs
+
+SPEC_8_ROWS = [
+    "fig3.3-3.5",
+    "fig3.8-3.9",
+    "fig3.10-3.12",
+    "fig3.15",
+    "fig3.17",
+    "sec4.5.1",
+    "sec4.5.2",
+    "sec4.5.3",
+    "sec4.5.4",
+    "sec4.5.5",
+    "sec4.4.3",
+]
+
+
+def test_every_spec_8_row_is_registered():
+    runs = load_runs()
+    missing = [r for r in SPEC_8_ROWS if r not in runs]
+    assert not missing
+
+
+def test_reproduce_writes_report_and_pictures(tmp_path: Path, capsys):
+    assert (
+        main(
+            [
+                "reproduce",
+                "--out",
+                str(tmp_path),
+                "--only",
+                "fig3.17",
+                "--only",
+                "fig3.3",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    report = (tmp_path / "report.md").read_text()
+    assert "| run | thesis says | measured | tolerance and why | verdict |" in report
+    assert report.count("\n| Fig") == 2  # two table rows
+    assert (tmp_path / "fig3_17.png").stat().st_size > 10_000
+    assert (tmp_path / "fig3_3-3_5.png").stat().st_size > 10_000
+    assert "2/2 hold" in capsys.readouterr().out
+
+
+def test_unknown_run_is_a_clear_error(tmp_path: Path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--only", "nope", "--quiet"]) == 2
+    assert "--only 'nope': no such run" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_full_reproduce_lists_every_row(tmp_path: Path):
+    assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+    report = (tmp_path / "report.md").read_text()
+    for name in SPEC_8_ROWS:
+        assert f"### {name} " in report
