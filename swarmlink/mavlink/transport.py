@@ -1,0 +1,202 @@
+"""Datagram transports behind one interface (python-can's shape: the base owns argument checks and
+the timeout contract, a backend fills in ``_recv_internal`` and ``_send_internal``).
+
+* :class:`UdpTransport` -- a real UDP socket, bound to 127.0.0.1 by default.
+* :class:`MemoryTransport` -- an address on a :class:`MemoryHub`, for one-process ``fast`` mode.
+
+A send to a peer that is gone is counted in ``send_errors`` and logged, never raised: a networked
+process must not die because a listener went away.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import select
+import socket
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Hashable
+from typing import Self
+
+from swarmlink.errors import ParameterError
+
+log = logging.getLogger(__name__)
+
+Address = Hashable  # ("127.0.0.1", 14550) for UDP, any hashable name on a MemoryHub
+MAX_DATAGRAM_BYTES = 65535  # largest UDP payload (RFC 768 length field)
+
+
+def parse_udp_url(url: str) -> tuple[str, int]:
+    """``udp:HOST:PORT`` (MAVProxy's output syntax) -> (host, port)."""
+    parts = url.split(":")
+    if len(parts) != 3 or parts[0] != "udp" or not parts[1]:
+        raise ParameterError(f"expected udp:HOST:PORT, got {url!r}")
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise ParameterError(f"port in {url!r} is not an integer") from None
+    if not 1 <= port <= 65535:
+        raise ParameterError(f"port in {url!r} must be in 1..65535")
+    return parts[1], port
+
+
+class Transport(ABC):
+    """Moves whole datagrams between addresses."""
+
+    def __init__(self) -> None:
+        self.send_errors = 0
+        self._closed = False
+
+    @property
+    @abstractmethod
+    def local_address(self) -> Address:
+        """Where peers reach this transport."""
+
+    def recv(self, timeout_s: float | None = 0.0) -> tuple[bytes, Address] | None:
+        """One datagram and its sender, or None when none came within ``timeout_s``
+        (0: do not wait; None: wait forever)."""
+        if timeout_s is not None and not (timeout_s >= 0.0 and not math.isnan(timeout_s)):
+            raise ParameterError(f"timeout_s must be >= 0 or None, got {timeout_s!r}")
+        if self._closed:
+            raise ParameterError("recv on a closed transport")
+        if timeout_s is not None and math.isinf(timeout_s):
+            timeout_s = None
+        return self._recv_internal(timeout_s)
+
+    def send(self, data: bytes, address: Address) -> bool:
+        """Send one datagram; False (counted, logged) if the network refused it."""
+        if self._closed:
+            raise ParameterError("send on a closed transport")
+        try:
+            self._send_internal(bytes(data), address)
+        except OSError as err:
+            self.send_errors += 1
+            log.warning("send to %r failed: %s", address, err)
+            return False
+        return True
+
+    @abstractmethod
+    def _recv_internal(self, timeout_s: float | None) -> tuple[bytes, Address] | None: ...
+
+    @abstractmethod
+    def _send_internal(self, data: bytes, address: Address) -> None: ...
+
+    def close(self) -> None:
+        self._closed = True
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class UdpTransport(Transport):
+    """A UDP socket; ``port=0`` lets the OS choose (read it back from ``local_address``)."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0):
+        super().__init__()
+        if not 0 <= port <= 65535:
+            raise ParameterError(f"port must be in 0..65535, got {port!r}")
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((host, port))
+        except OSError as err:
+            self._sock.close()
+            raise ParameterError(f"cannot bind UDP {host}:{port}: {err}") from err
+        self._sock.setblocking(False)
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        host, port = self._sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def fileno(self) -> int:
+        return self._sock.fileno()
+
+    def _recv_internal(self, timeout_s: float | None) -> tuple[bytes, Address] | None:
+        while True:
+            try:
+                data, addr = self._sock.recvfrom(MAX_DATAGRAM_BYTES)
+                return data, (str(addr[0]), int(addr[1]))
+            except BlockingIOError:
+                pass
+            except OSError as err:  # e.g. ICMP port unreachable reported on some platforms
+                log.debug("recv error ignored: %s", err)
+                continue
+            if timeout_s == 0.0:
+                return None
+            ready, _, _ = select.select([self._sock], [], [], timeout_s)
+            if not ready:
+                return None
+            timeout_s = 0.0
+
+    def _send_internal(self, data: bytes, address: Address) -> None:
+        if not isinstance(address, tuple):
+            raise ParameterError(f"a UDP address is a (host, port) tuple, got {address!r}")
+        self._sock.sendto(data, address)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._sock.close()
+        super().close()
+
+
+class MemoryHub:
+    """An in-memory datagram network: each address has a queue; delivery is immediate and ordered."""
+
+    def __init__(self) -> None:
+        self._queues: dict[Address, collections.deque[tuple[bytes, Address]]] = {}
+        self._cond = threading.Condition()
+
+    def transport(self, address: Address) -> MemoryTransport:
+        with self._cond:
+            if address in self._queues:
+                raise ParameterError(f"address {address!r} is already taken on this hub")
+            self._queues[address] = collections.deque()
+        return MemoryTransport(self, address)
+
+    def _deliver(self, data: bytes, src: Address, dst: Address) -> None:
+        with self._cond:
+            queue = self._queues.get(dst)
+            if queue is None:
+                raise ConnectionRefusedError(f"no transport at {dst!r} on this hub")
+            queue.append((data, src))
+            self._cond.notify_all()
+
+    def _take(self, address: Address, timeout_s: float | None) -> tuple[bytes, Address] | None:
+        with self._cond:
+            queue = self._queues[address]
+            if not queue and timeout_s != 0.0:
+                self._cond.wait_for(lambda: bool(queue), timeout=timeout_s)
+            return queue.popleft() if queue else None
+
+    def _release(self, address: Address) -> None:
+        with self._cond:
+            self._queues.pop(address, None)
+
+
+class MemoryTransport(Transport):
+    """One address on a :class:`MemoryHub`; made by :meth:`MemoryHub.transport`."""
+
+    def __init__(self, hub: MemoryHub, address: Address):
+        super().__init__()
+        self._hub = hub
+        self._address = address
+
+    @property
+    def local_address(self) -> Address:
+        return self._address
+
+    def _recv_internal(self, timeout_s: float | None) -> tuple[bytes, Address] | None:
+        return self._hub._take(self._address, timeout_s)
+
+    def _send_internal(self, data: bytes, address: Address) -> None:
+        self._hub._deliver(data, self._address, address)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._hub._release(self._address)
+        super().close()

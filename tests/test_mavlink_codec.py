@@ -1,0 +1,91 @@
+"""The never-raising MAVLink 2 datagram codec on pymavlink's generated common dialect."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from swarmlink.errors import ParameterError
+from swarmlink.mavlink.codec import MAVLINK_V2_MAGIC, DatagramParser, Encoder, mavlink
+
+
+def heartbeat() -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, 0, 15, 4, 3)
+
+
+def test_encoder_packs_mavlink2_with_our_ids_and_advancing_sequence() -> None:
+    enc = Encoder(7, 1)
+    a, b = enc.pack(heartbeat()), enc.pack(heartbeat())
+    # MAVLink 2 header: magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes LE)
+    assert a[0] == MAVLINK_V2_MAGIC and a[5] == 7 and a[6] == 1
+    assert a[7:10] == bytes([0, 0, 0])  # HEARTBEAT is message 0
+    assert (a[4], b[4]) == (0, 1)
+    assert enc.packets == 2
+
+
+@pytest.mark.parametrize("ids", [(0, 1), (256, 1), (1, -1), (1, 256)])
+def test_encoder_rejects_out_of_range_ids(ids: tuple[int, int]) -> None:
+    with pytest.raises(ParameterError):
+        Encoder(*ids)
+
+
+def test_round_trip_keeps_every_field() -> None:
+    enc, parser = Encoder(3, 1), DatagramParser()
+    msg = mavlink.MAVLink_global_position_int_message(
+        123456, 473977420, 85455940, 788000, 300000, -413, 655, 12, 12185)
+    (got,) = parser.feed(enc.pack(msg))
+    assert got.get_type() == "GLOBAL_POSITION_INT"
+    assert (got.lat, got.lon, got.alt, got.relative_alt) == (473977420, 85455940, 788000, 300000)
+    assert (got.vx, got.vy, got.vz, got.hdg, got.time_boot_ms) == (-413, 655, 12, 12185, 123456)
+    assert got.get_srcSystem() == 3
+    assert (parser.accepted, parser.rejected) == (1, 0)
+
+
+def test_several_packets_in_one_datagram_all_decode() -> None:
+    enc, parser = Encoder(1, 1), DatagramParser()
+    data = b"".join(enc.pack(heartbeat()) for _ in range(5))
+    assert len(parser.feed(data)) == 5
+
+
+def flip_crc(packet: bytes) -> bytes:
+    """The same packet with its last (CRC) byte changed."""
+    return packet[:-1] + bytes([packet[-1] ^ 0x5A])
+
+
+BAD_DATAGRAMS = [
+    pytest.param(lambda p: flip_crc(p), id="bad-crc"),
+    pytest.param(lambda p: p[: len(p) // 2], id="truncated"),
+    pytest.param(lambda p: b"\x00\x01\x02garbage" * 3, id="junk-without-magic"),
+    pytest.param(lambda p: bytes([MAVLINK_V2_MAGIC]), id="lone-magic-byte"),
+    pytest.param(lambda p: p[:2] + b"\xff" + p[3:], id="unknown-incompat-flag"),
+    pytest.param(lambda p: p[:7] + b"\x39\x30\x00" + p[10:], id="unknown-message-id"),
+]
+
+
+@pytest.mark.parametrize("corrupt", BAD_DATAGRAMS)
+def test_bad_datagrams_are_counted_and_the_next_good_one_still_decodes(corrupt) -> None:
+    enc, parser = Encoder(1, 1), DatagramParser()
+    good = enc.pack(heartbeat())
+    assert parser.feed(corrupt(good)) == []
+    assert parser.rejected >= 1 and parser.last_error
+    (msg,) = parser.feed(enc.pack(heartbeat()))  # no leftover from the bad datagram
+    assert msg.get_type() == "HEARTBEAT"
+
+
+@given(st.binary(max_size=600))
+def test_random_bytes_never_raise(data: bytes) -> None:
+    parser = DatagramParser()
+    msgs = parser.feed(data)
+    assert all(m.get_type() != "BAD_DATA" for m in msgs)
+
+
+def test_many_random_datagrams_raise_the_rejected_counter() -> None:
+    rng = random.Random(4)
+    parser = DatagramParser()
+    for _ in range(2000):
+        parser.feed(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80))))
+    assert parser.rejected >= 1000  # nearly every random datagram holds some junk

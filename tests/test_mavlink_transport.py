@@ -1,0 +1,84 @@
+"""One contract for every datagram transport: real UDP on 127.0.0.1 and the in-memory hub."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from swarmlink.errors import ParameterError
+from swarmlink.mavlink.transport import MemoryHub, Transport, UdpTransport, parse_udp_url
+
+
+@pytest.fixture(params=["udp", "memory"])
+def pair(request: pytest.FixtureRequest) -> Iterator[tuple[Transport, Transport]]:
+    if request.param == "udp":
+        a, b = UdpTransport(), UdpTransport()
+    else:
+        hub = MemoryHub()
+        a, b = hub.transport("a"), hub.transport("b")
+    yield a, b
+    a.close()
+    b.close()
+
+
+def test_datagrams_arrive_whole_in_order_with_the_sender(pair) -> None:
+    a, b = pair
+    for i in range(5):
+        assert a.send(bytes([i]) * (i + 1), b.local_address)
+    got = [b.recv(timeout_s=5.0) for _ in range(5)]
+    assert [d for d, _ in got] == [bytes([i]) * (i + 1) for i in range(5)]
+    assert all(src == a.local_address for _, src in got)
+
+
+def test_recv_returns_none_when_nothing_came(pair) -> None:
+    a, _ = pair
+    assert a.recv(0.0) is None
+    assert a.recv(0.01) is None
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan")])
+def test_recv_rejects_bad_timeouts(pair, bad: float) -> None:
+    with pytest.raises(ParameterError):
+        pair[0].recv(bad)
+
+
+def test_closed_transport_refuses_use(pair) -> None:
+    a, b = pair
+    a.close()
+    with pytest.raises(ParameterError):
+        a.send(b"x", b.local_address)
+    with pytest.raises(ParameterError):
+        a.recv(0.0)
+
+
+def test_udp_binds_loopback_by_default_with_an_os_chosen_port() -> None:
+    with UdpTransport() as t:
+        host, port = t.local_address
+        assert host == "127.0.0.1" and port > 0
+
+
+def test_memory_send_to_a_gone_peer_is_counted_not_raised() -> None:
+    hub = MemoryHub()
+    a = hub.transport("a")
+    hub.transport("b").close()
+    assert a.send(b"x", "b") is False
+    assert a.send_errors == 1
+    with pytest.raises(ParameterError):
+        hub.transport("a")  # one transport per address
+
+
+@pytest.mark.parametrize(
+    "url, expected",
+    [("udp:127.0.0.1:14550", ("127.0.0.1", 14550)), ("udp:localhost:1", ("localhost", 1))],
+)
+def test_parse_udp_url(url: str, expected: tuple[str, int]) -> None:
+    assert parse_udp_url(url) == expected
+
+
+@pytest.mark.parametrize(
+    "url", ["tcp:127.0.0.1:5760", "udp:127.0.0.1", "udp::14550", "udp:h:port", "udp:h:70000"]
+)
+def test_parse_udp_url_names_what_is_wrong(url: str) -> None:
+    with pytest.raises(ParameterError, match="udp"):
+        parse_udp_url(url)
