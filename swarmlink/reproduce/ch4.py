@@ -418,14 +418,15 @@ def sec4_5_5(out: Path) -> Result:
     )
 
 
-K_F_ROBOT = (
-    1000.0  # N·s/m: Table 4.2 gives no k_f; ground robots that arrive by t ≈ 1000 s (Fig 4.5)
-)
-# are heavily damped, so velocity follows force/k_F and nothing overshoots into an obstacle
-K_O = (
-    1e6  # obstacle weight (not in the thesis): ~1.6e4 N at 10 m from a wall, beating the attraction
-)
-# from 1.4 km, yet ~70 N at 150 m so an obstacle inside the area does not push units out of it
+# Table 4.2 gives no k_f: ground robots that arrive by t ≈ 1000 s (Fig 4.5) are heavily damped, so
+# velocity follows force/k_F and nothing overshoots into an obstacle.
+K_F_ROBOT = 1000.0  # N·s/m
+# Table 4.2 gives no k_AC either; without the anti-chattering term (4.4.5) units pushed out by the
+# crowd can rest just outside the line, the chattering §4.4.1 describes.
+K_AC = 1e4
+# Obstacle weight (not in the thesis): ~1.6e4 N at 10 m from a wall, beating the attraction from
+# 1.4 km, yet ~70 N at 150 m, so an obstacle inside the area does not push units out of it.
+K_O = 1e6
 
 
 def obstacle_case(case: str) -> tuple[RefSimConfig, tuple[Contour, ...], Contour]:
@@ -450,7 +451,7 @@ def obstacle_case(case: str) -> tuple[RefSimConfig, tuple[Contour, ...], Contour
         z0 = 1100 * np.exp(1j * rng.uniform(0, 2 * np.pi, 16)) * rng.uniform(0.8, 1.2, 16)
         k_M = 5e5
     k_a = 5e-3
-    p = params_4(target, 0.0, k_a, 5e3, k_M, k_O=K_O).with_(k_F=K_F_ROBOT)
+    p = params_4(target, 0.0, k_a, 5e3, k_M, k_O=K_O, k_AC=K_AC).with_(k_F=K_F_ROBOT)
     cfg = RefSimConfig(
         (Area(target, p),),
         z0,

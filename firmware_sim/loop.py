@@ -1,0 +1,110 @@
+"""Wiring sans-I/O radio endpoints (RadioNode, Air) to each other and to a python-can bus.
+
+:class:`Router` delivers frames between the endpoints one process hosts exactly as a bus does
+(everyone but the sender), so ``run_lockstep`` (in-memory, seeded, deterministic: fast mode) and
+``serve`` (a real python-can bus, a clock: sitl mode) run the same objects.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+import can
+
+from swarmlink.errors import ParameterError
+
+log = logging.getLogger(__name__)
+
+MAX_FRAMES_PER_EVENT = 1_000_000  # a guard against a feedback loop between endpoints
+
+
+class Endpoint(Protocol):
+    def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]: ...
+
+    def tick(self, now_s: float) -> list[can.Message]: ...
+
+
+class Router:
+    """Local bus between endpoints; :meth:`receive`/:meth:`tick` return frames for the wire."""
+
+    def __init__(self, endpoints: Sequence[Endpoint], tap: Callable[[can.Message], None] | None = None):
+        self.endpoints = list(endpoints)
+        self.tap = tap  # sees every frame the endpoints send (recording, plots)
+        self.error_count = 0
+
+    def tick(self, now_s: float) -> list[can.Message]:
+        out: list[can.Message] = []
+        for k, ep in enumerate(self.endpoints):
+            out.extend(self._run(k, ep.tick(now_s), now_s))
+        return out
+
+    def receive(self, msg: can.Message, now_s: float) -> list[can.Message]:
+        """A frame from the wire: to every endpoint; returns what they sent in answer."""
+        return self._run(None, [msg], now_s)
+
+    def _run(self, src: int | None, msgs: list[can.Message], now_s: float) -> list[can.Message]:
+        """Deliver ``msgs`` from endpoint ``src`` (None: the wire) and every answer, breadth first."""
+        queue = deque((src, m) for m in msgs)
+        wire: list[can.Message] = []
+        n = 0
+        while queue:
+            k, msg = queue.popleft()
+            if k is not None:
+                wire.append(msg)
+                if self.tap is not None:
+                    self.tap(msg)
+            n += 1
+            if n > MAX_FRAMES_PER_EVENT:
+                raise ParameterError("router: endpoints keep answering each other (feedback loop)")
+            for j, ep in enumerate(self.endpoints):
+                if j == k:
+                    continue
+                try:
+                    queue.extend((j, r) for r in ep.on_frame(msg, now_s))
+                except Exception:  # a networked process never dies on a frame: log, count, go on
+                    self.error_count += 1
+                    log.exception("endpoint %d failed on frame 0x%08X", j, msg.arbitration_id)
+        return wire
+
+
+def run_lockstep(router: Router, duration_s: float, dt_s: float) -> int:
+    """Tick every endpoint at t = k·dt_s for k = 0..duration/dt; frames arrive instantly.
+
+    Returns the number of ticks. Deterministic: the order of events is fixed by the endpoints' order.
+    """
+    if not (dt_s > 0 and duration_s >= 0):
+        raise ParameterError(f"dt_s={dt_s!r}, duration_s={duration_s!r}: expected > 0 and ≥ 0")
+    ticks = round(duration_s / dt_s)
+    for k in range(ticks + 1):
+        router.tick(k * dt_s)
+    return ticks + 1
+
+
+def serve(
+    router: Router,
+    bus: can.BusABC,
+    clock: Callable[[], float] = time.monotonic,
+    duration_s: float | None = None,
+    tick_s: float = 0.005,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> None:
+    """Run the router on a python-can bus with ``clock`` until duration_s passes or should_stop()."""
+    start = clock()
+    next_tick = start
+    while not should_stop() and (duration_s is None or clock() - start < duration_s):
+        msg = bus.recv(timeout=max(0.0, next_tick - clock()))
+        now = clock()
+        out = router.receive(msg, now) if msg is not None else []
+        if now >= next_tick:
+            out.extend(router.tick(now))
+            next_tick = max(next_tick + tick_s, now)
+        for m in out:
+            try:
+                bus.send(m)
+            except can.CanError as err:
+                router.error_count += 1
+                log.warning("bus send failed for 0x%08X: %s", m.arbitration_id, err)

@@ -1,0 +1,145 @@
+"""The radio layer's CAN frames: one DBC shipped in the package, encoded and decoded by cantools.
+
+Every frame is a 29-bit extended ID laid out like DroneCAN: priority (bits 28–26), message type
+(bits 25–8), 0 (bit 7), source node ID (bits 6–0), so two nodes never send different data under one
+ID. The DBC lists each message with node ID 0 and is loaded with :data:`FRAME_ID_MASK`.
+:func:`encode` and :func:`decode` are pure (sans-I/O); buses come from :mod:`swarmlink.can.bus`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from types import MappingProxyType
+
+import can
+import cantools
+from cantools.database.can import Database
+from cantools.database.can import Message as DbcMessage
+
+from swarmlink.errors import ParameterError, ProtocolError
+
+DBC_NAME = "swarmlink.dbc"  # package data of swarmlink.can
+FRAME_ID_MASK = 0x1FFFFF80  # keep priority and type, drop the source node ID (bits 6–0)
+NODE_ID_MASK = 0x7F  # bits 6–0: source node ID
+MAX_RADIO_NODE_ID = 125  # radios use 1..125
+TOOL_NODE_ID = 126  # an orchestrator or a tool sending RADIO_CONFIG / RADIO_POSITION
+MEDIUM_NODE_ID = 127  # the RF medium, source of every RADIO_RSSI
+BROADCAST = 0  # dest / target 0 means every node
+
+
+def dbc_path() -> str:
+    """Filesystem path of the shipped DBC (for ``python -m cantools decode``)."""
+    return str(resources.files(__name__).joinpath(DBC_NAME))
+
+
+@functools.cache
+def database() -> Database:
+    """The shipped DBC, strict, with the node-ID bits masked out of frame lookups."""
+    text = resources.files(__name__).joinpath(DBC_NAME).read_text(encoding="utf-8")
+    db = cantools.database.load_string(text, "dbc", strict=True, frame_id_mask=FRAME_ID_MASK)
+    assert isinstance(db, Database)
+    return db
+
+
+def _message(name: str) -> DbcMessage:
+    try:
+        return database().get_message_by_name(name)
+    except KeyError:
+        names = sorted(m.name for m in database().messages)
+        raise ParameterError(f"frame {name!r}: not in {DBC_NAME}; expected one of {names}") from None
+
+
+def choices(frame: str, signal: str) -> dict[str, int]:
+    """Name → raw value of an enumerated signal, read from the DBC's VAL_ table."""
+    sig = _message(frame).get_signal_by_name(signal)
+    return {str(v): int(k) for k, v in (sig.choices or {}).items()}
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A decoded frame: its DBC name, the source node ID and its physical signal values."""
+
+    name: str
+    node_id: int
+    signals: Mapping[str, float | int | str]  # read-only: decoded frames are shared (cached)
+
+    def __getitem__(self, key: str) -> float | int | str:
+        return self.signals[key]
+
+
+def frame_id(name: str, node_id: int) -> int:
+    """The 29-bit ID of message ``name`` sent by ``node_id``."""
+    if not (isinstance(node_id, int) and 1 <= node_id <= NODE_ID_MASK):
+        raise ParameterError(f"node_id={node_id!r}: expected an integer 1..{NODE_ID_MASK}")
+    return _message(name).frame_id | node_id
+
+
+def encode(name: str, node_id: int, timestamp: float = 0.0, **signals: float | str) -> can.Message:
+    """A python-can Message of DBC frame ``name`` from ``node_id``; values checked by cantools."""
+    msg = _message(name)
+    try:
+        data = msg.encode(signals, strict=True)
+    except (cantools.database.EncodeError, KeyError, ValueError) as err:
+        raise ParameterError(f"encode {name} from node {node_id}: {err}") from err
+    return can.Message(
+        timestamp=timestamp,
+        arbitration_id=frame_id(name, node_id),
+        is_extended_id=True,
+        data=data,
+    )
+
+
+def decode(msg: can.Message) -> Frame:
+    """Decode one received frame; anything unusable raises ProtocolError naming what and where.
+
+    Pure, so results are cached: N endpoints in one process decoding one frame cost one decode.
+    """
+    return _decode(msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                   msg.is_error_frame, msg.dlc, bytes(msg.data))
+
+
+@functools.lru_cache(maxsize=4096)
+def _decode(
+    arbitration_id: int, extended: bool, remote: bool, error: bool, dlc: int, data: bytes
+) -> Frame:
+    where = f"CAN id 0x{arbitration_id:08X}"
+    if error or remote:
+        raise ProtocolError(f"{where}: error or remote frame, not a radio frame")
+    if not extended:
+        raise ProtocolError(f"{where}: 11-bit ID; radio frames use 29-bit extended IDs")
+    try:
+        dbc = database().get_message_by_frame_id(arbitration_id)
+    except KeyError:
+        raise ProtocolError(f"{where}: unknown message type (not in {DBC_NAME})") from None
+    node_id = arbitration_id & NODE_ID_MASK
+    if node_id == 0:
+        raise ProtocolError(f"{where} ({dbc.name}): source node ID 0 is reserved")
+    if dlc != dbc.length or len(data) != dbc.length:
+        raise ProtocolError(f"{where} ({dbc.name}) from node {node_id}: DLC {dlc}, expected {dbc.length}")
+    try:
+        values = dbc.decode(data, decode_choices=True, scaling=True)
+    except (cantools.database.DecodeError, ValueError) as err:
+        raise ProtocolError(f"{where} ({dbc.name}) from node {node_id}: {err}") from err
+    assert isinstance(values, dict)
+    out: dict[str, float | int | str] = {}
+    for sig in dbc.signals:
+        v = values[sig.name]
+        if sig.choices:
+            if isinstance(v, int | float):
+                raise ProtocolError(
+                    f"{where} ({dbc.name}) from node {node_id}: {sig.name}={v} is no known choice"
+                )
+            out[sig.name] = str(v)
+            continue
+        assert isinstance(v, int | float)
+        lo, hi = sig.minimum, sig.maximum
+        if not math.isfinite(v) or (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise ProtocolError(
+                f"{where} ({dbc.name}) from node {node_id}: {sig.name}={v} outside [{lo}, {hi}]"
+            )
+        out[sig.name] = v
+    return Frame(dbc.name, node_id, MappingProxyType(out))

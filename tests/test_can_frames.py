@@ -1,0 +1,129 @@
+"""The DBC frames: golden bytes for every message, round trips, and precise decode errors."""
+
+from __future__ import annotations
+
+import can
+import cantools
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from swarmlink.can import (
+    FRAME_ID_MASK,
+    MEDIUM_NODE_ID,
+    choices,
+    database,
+    dbc_path,
+    decode,
+    encode,
+    frame_id,
+)
+from swarmlink.errors import ParameterError, ProtocolError
+from swarmlink.power import LAWS
+
+# (frame, source node, signals, 29-bit ID, payload hex). RADIO_TX was derived by hand:
+# seq=1 -> byte0 01; pa_level 31 in bits 8-12 and law 6 (direct) in bits 13-16 -> byte1 0xDF;
+# dest 6 in bits 17-23 -> byte2 0x0C; tx_dbm -5.00 = raw -500 = 0xFE0C little-endian -> 0C FE.
+GOLDEN = [
+    ("RADIO_TX", 5, dict(seq=1, pa_level=31, law="direct", dest=6, tx_dbm=-5.0),
+     0x08010005, "01df0c0cfe000000"),
+    ("RADIO_ACK", 6, dict(dest=3, seq=200, rssi_dbm=-70.0, tx_dbm=0.0, lqi=107),
+     0x08010106, "03c8a8e400006b00"),
+    ("RADIO_RSSI", MEDIUM_NODE_ID,
+     dict(receiver=6, transmitter=3, seq=200, kind="ack", delivered="delivered", lqi=90,
+          rssi_dbm=-71.25, cir_db=-6.02),
+     0x0801027F, "8601f25a2be4a6fd"),
+    ("RADIO_STATUS", 5, dict(energy_mJ=1234.56, tx_count=300, rx_count=65535),
+     0x14010305, "40e201002c01ffff"),
+    ("RADIO_ERRORS", 5, dict(drop_count=7, bad_frame_count=10000, uptime_s=42),
+     0x14010405, "0700001027002a00"),
+    ("RADIO_CONFIG", 126,
+     dict(target=0, law="centralised_sigmoid", role="client", server=6, pa_level=31,
+          r_t_dbm=-70.0, period_ms=50),
+     0x0401057E, "80c1f051c9650000"),
+    ("RADIO_POSITION", 5, dict(x_m=-1.5, y_m=1234.56, z_m=-12.3),
+     0x0C010605, "6affff40e20185ff"),
+]
+
+
+def test_golden_covers_every_dbc_frame() -> None:
+    assert {g[0] for g in GOLDEN} == {m.name for m in database().messages}
+
+
+@pytest.mark.parametrize(("name", "node", "signals", "can_id", "payload"), GOLDEN,
+                         ids=[g[0] for g in GOLDEN])
+def test_golden_bytes_round_trip(name, node, signals, can_id, payload) -> None:
+    msg = encode(name, node, **signals)
+    assert msg.is_extended_id
+    assert msg.arbitration_id == can_id
+    assert msg.data.hex() == payload
+    back = decode(can.Message(arbitration_id=can_id, is_extended_id=True,
+                              data=bytes.fromhex(payload)))
+    assert back.name == name and back.node_id == node
+    for k, v in signals.items():
+        assert back[k] == pytest.approx(v, abs=1e-9) if isinstance(v, float) else back[k] == v
+
+
+def test_law_names_are_the_registry() -> None:
+    # one source of names: the DBC's VAL_ table and swarmlink.power.LAWS agree
+    assert set(choices("RADIO_TX", "law")) == set(LAWS)
+    assert choices("RADIO_CONFIG", "law") == choices("RADIO_TX", "law")
+
+
+def test_node_id_rides_in_the_low_bits() -> None:
+    for nid in (1, 50, 125, 127):
+        assert frame_id("RADIO_TX", nid) & ~FRAME_ID_MASK == nid
+    with pytest.raises(ParameterError, match="node_id"):
+        frame_id("RADIO_TX", 0)
+    with pytest.raises(ParameterError, match="RADIO_NOPE"):
+        encode("RADIO_NOPE", 1)
+
+
+def test_encode_rejects_out_of_range() -> None:
+    with pytest.raises(ParameterError, match="RADIO_TX"):
+        encode("RADIO_TX", 1, seq=1, pa_level=31, law="direct", dest=6, tx_dbm=40.0)
+    with pytest.raises(ParameterError, match="RADIO_TX"):
+        encode("RADIO_TX", 1, seq=1, pa_level=31, law="warp", dest=6, tx_dbm=0.0)
+
+
+TX_ID = 0x08010005
+BAD = [
+    # (what it is, message) -> ProtocolError naming it
+    ("unknown type", can.Message(arbitration_id=0x0803FF05, is_extended_id=True, data=bytes(8)),
+     "unknown message type"),
+    ("11-bit id", can.Message(arbitration_id=0x123, is_extended_id=False, data=bytes(8)),
+     "11-bit"),
+    ("short DLC", can.Message(arbitration_id=TX_ID, is_extended_id=True, data=bytes(5)), "DLC 5"),
+    ("empty", can.Message(arbitration_id=TX_ID, is_extended_id=True, data=b""), "DLC 0"),
+    ("tx_dbm 327.67", can.Message(arbitration_id=TX_ID, is_extended_id=True,
+                                  data=bytes.fromhex("01df0cff7f000000")), "tx_dbm=327.67"),
+    ("law 15", can.Message(arbitration_id=TX_ID, is_extended_id=True,
+                           data=bytes.fromhex("01ff0d0cfe000000")), "law=15"),
+    ("node 0", can.Message(arbitration_id=0x08010000, is_extended_id=True, data=bytes(8)),
+     "node ID 0"),
+    ("remote frame", can.Message(arbitration_id=TX_ID, is_extended_id=True, is_remote_frame=True),
+     "remote"),
+]
+
+
+@pytest.mark.parametrize(("what", "msg", "match"), BAD, ids=[b[0] for b in BAD])
+def test_decode_names_what_is_wrong(what, msg, match) -> None:
+    with pytest.raises(ProtocolError, match=match) as err:
+        decode(msg)
+    assert f"0x{msg.arbitration_id:08X}" in str(err.value)
+
+
+@given(st.binary(min_size=8, max_size=8), st.sampled_from([m.name for m in database().messages]))
+def test_any_payload_decodes_or_raises_protocol_error(data: bytes, name: str) -> None:
+    msg = can.Message(arbitration_id=frame_id(name, 9), is_extended_id=True, data=data)
+    try:
+        f = decode(msg)
+    except ProtocolError:
+        return
+    assert f.name == name and f.node_id == 9
+
+
+def test_shipped_dbc_is_a_file_cantools_loads() -> None:
+    db = cantools.database.load_file(dbc_path(), strict=True)
+    assert len(db.messages) == len(database().messages)
+    assert all(m.is_extended_frame and m.length == 8 for m in db.messages)

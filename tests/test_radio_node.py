@@ -1,0 +1,123 @@
+"""The radio firmware and the medium endpoint, wired in memory (fast mode, lock-stepped)."""
+
+from __future__ import annotations
+
+import math
+
+import can
+import numpy as np
+import pytest
+
+from firmware_sim import cc2420, table53
+from firmware_sim.air import Air
+from firmware_sim.loop import Router, run_lockstep
+from firmware_sim.medium import ChannelParams, Medium
+from firmware_sim.node import NodeConfig, RadioNode
+from swarmlink.can import TOOL_NODE_ID, decode, encode
+from swarmlink.errors import ParameterError
+
+
+def _steady_error_db(node: RadioNode, last: int = 100) -> float:
+    rim = np.array([s.rssi_at_server_dbm for s in node.history][-last:])
+    return float(np.nanmean(rim) - node.config.r_t_dbm)
+
+
+def test_table_5_3_static_every_law_settles_within_2_db() -> None:
+    nodes, air = table53.nodes(), table53.air(moving=False, seed=0)
+    run_lockstep(Router([*nodes, air]), 10.0, table53.PERIOD_S)
+    for n in nodes[:5]:
+        # ±2 dB: the PA_LEVEL half-step (≤ 1.25 dB, levels 3..7) plus the 1 dB RSSI register step
+        assert abs(_steady_error_db(n)) <= 2.0, n
+        assert len(n.history) >= 190
+        assert n.bad_frame_count == 0
+    assert air.bad_frame_count == 0
+    # clients started at P_max (Remark 5.1.4) and came down
+    assert all(n.history[0].tx_dbm == 0.0 and n.tx_dbm < 0.0 for n in nodes[:5])
+
+
+def test_lockstep_is_deterministic() -> None:
+    def once() -> list[float]:
+        nodes = table53.nodes()
+        run_lockstep(Router([*nodes, table53.air(moving=True, seed=5)]), 3.0, table53.PERIOD_S)
+        return [s.tx_dbm for n in nodes[:5] for s in n.history]
+
+    assert once() == once()
+
+
+def test_config_frame_retargets_a_client() -> None:
+    nodes, air = table53.nodes(), table53.air(seed=1)
+    router = Router([*nodes, air])
+    run_lockstep(router, 2.0, table53.PERIOD_S)
+    cfg = encode("RADIO_CONFIG", TOOL_NODE_ID, target=1, law="centralised_sigmoid", role="client",
+                 server=6, pa_level=31, r_t_dbm=-60.0, period_ms=50)
+    router.receive(cfg, 2.0)
+    assert nodes[0].config.law == "centralised_sigmoid" and nodes[0].config.r_t_dbm == -60.0
+    assert nodes[1].config.r_t_dbm == -70.0  # addressed to node 1 only
+    for k in range(1, 121):
+        router.tick(2.0 + k * table53.PERIOD_S)
+    assert abs(_steady_error_db(nodes[0], 40)) <= 2.0
+    # an impossible configuration is refused and counted, not applied
+    bad = encode("RADIO_CONFIG", TOOL_NODE_ID, target=2, law="all_to_all", role="client",
+                 server=6, pa_level=31, r_t_dbm=-60.0, period_ms=50)
+    assert nodes[1].on_frame(bad, 9.0) == [] and nodes[1].bad_frame_count == 1
+    assert nodes[1].config.law == "centralised_sigmoid"
+
+
+def test_bad_frames_are_counted_not_raised() -> None:
+    node = RadioNode(NodeConfig(node_id=1, server_id=6))
+    frames = [
+        can.Message(arbitration_id=0x1FFFFFFF, is_extended_id=True, data=bytes(8)),
+        can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"\x01"),
+        can.Message(arbitration_id=0x08010005, is_extended_id=True, data=bytes(3)),
+        can.Message(arbitration_id=0x08010005, is_extended_id=True,
+                    data=bytes.fromhex("01df0cff7f000000")),
+    ]
+    for f in frames:
+        assert node.on_frame(f, 0.0) == []
+    assert node.bad_frame_count == len(frames)
+
+
+def test_unanswered_packets_count_as_drops_and_energy_adds_up() -> None:
+    node = RadioNode(NodeConfig(node_id=1, server_id=6, period_s=0.1, status_period_s=10.0))
+    sent = []
+    for k in range(11):
+        sent += node.tick(k * 0.1)
+    tx = [decode(m) for m in sent if decode(m).name == "RADIO_TX"]
+    assert len(tx) == 11 and [f["seq"] for f in tx] == list(range(1, 12))
+    assert node.drop_count == 10 and node.tx_count == 11
+    airtime = 11 * cc2420.PACKET_AIRTIME_S
+    expected = 3.0 * (17.4 * airtime + 18.8 * (1.0 - airtime + cc2420.PACKET_AIRTIME_S))
+    assert node.meter.energy_mJ == pytest.approx(expected, rel=1e-6)
+    status = {decode(m).name: decode(m) for m in node.status(1.0)}
+    assert status["RADIO_STATUS"]["tx_count"] == 11
+    assert status["RADIO_STATUS"]["energy_mJ"] == pytest.approx(node.meter.energy_mJ, abs=0.01)
+    assert status["RADIO_ERRORS"]["drop_count"] == 10
+
+
+def test_mesh_peers_run_the_all_to_all_law() -> None:
+    n = 4
+    r_t_dbm = -65.0
+    peers = [RadioNode(NodeConfig(node_id=i + 1, role="peer", law="all_to_all", r_t_dbm=r_t_dbm,
+                                  period_s=0.05)) for i in range(n)]
+    pos = np.array([[0, 0], [1.5, 0], [0, 1.0], [1.2, 1.4]])
+    medium = Medium(n, ChannelParams(shadowing_db=1.0), np.random.default_rng(2))
+    air = Air([1, 2, 3, 4], pos, medium)
+    run_lockstep(Router([*peers, air]), 3.0, 0.05)
+    ev = medium.evaluate(pos, np.array([p.tx_dbm for p in peers]))
+    off = ~np.eye(n, dtype=bool)
+    e_dbm = 10 * np.log10((10 ** (ev.rss_dbm / 10))[off].reshape(n, n - 1).mean(axis=1))
+    # e_i → R_t (5.1.9) up to the PA_LEVEL step and the 1 dB RSSI register
+    assert np.all(np.abs(e_dbm - r_t_dbm) <= 2.0), e_dbm
+    assert all(p.tx_dbm < 0 for p in peers)
+    assert all(math.isfinite(p.meter.energy_mJ) for p in peers)
+
+
+def test_config_checked_once() -> None:
+    with pytest.raises(ParameterError, match="server_id"):
+        NodeConfig(node_id=1)
+    with pytest.raises(ParameterError, match="law"):
+        NodeConfig(node_id=1, server_id=2, law="warp")
+    with pytest.raises(ParameterError, match="node_id"):
+        NodeConfig(node_id=126, server_id=2)
+    with pytest.raises(ParameterError, match="server runs law fixed"):
+        NodeConfig(node_id=6, role="server", law="direct")
