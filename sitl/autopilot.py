@@ -271,6 +271,7 @@ class Autopilot:
     gains: Gains = field(default_factory=Gains)
     setpoint_timeout_s: float = 1.0  # issue 4: no setpoint for more than 1 s -> failsafe
     orbit_radius_m: float = 30.0  # position setpoints without a radius, and the failsafe orbit
+    guided_airspeed_m_s: float | None = None  # MAV_CMD_DO_CHANGE_SPEED; None: cruise (best glide)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.setpoint_timeout_s) and self.setpoint_timeout_s > 0.0):
@@ -349,7 +350,8 @@ class Autopilot:
                 course = math.atan2(sp.v_east_m_s, sp.v_north_m_s)
                 self.airspeed_cmd_m_s = env.clamp_airspeed(math.hypot(sp.v_north_m_s, sp.v_east_m_s))
             else:
-                self.airspeed_cmd_m_s = env.airspeed_cruise_m_s
+                guided = self.guided_airspeed_m_s if mode is not Mode.FAILSAFE else None
+                self.airspeed_cmd_m_s = env.clamp_airspeed(guided or env.airspeed_cruise_m_s)
                 radius = self.orbit_radius_for(sp.radius_m)
                 course = orbit_course_rad(
                     s.north_m, s.east_m, sp.north_m, sp.east_m, radius, sp.clockwise,

@@ -18,6 +18,7 @@ from sitl.vehicle import (
     ParamChanged,
     Peer,
     SetpointReceived,
+    SpeedChanged,
     StepRequested,
     VehicleEndpoint,
 )
@@ -63,6 +64,8 @@ class SitlNode:
         for ev in self.endpoint.receive(data, peer, self.glider.time_s):
             if isinstance(ev, SetpointReceived):
                 self.glider.autopilot.command(ev.setpoint, self.glider.time_s)
+            elif isinstance(ev, SpeedChanged):
+                self.glider.autopilot.guided_airspeed_m_s = ev.airspeed_m_s
             elif isinstance(ev, ParamChanged):
                 self._apply_param(ev.name, ev.value)
             elif isinstance(ev, StepRequested):

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import pymap3d
 
 from sitl.autopilot import (
+    SPEED_MAX_M_S,
     AircraftState,
     AttitudeSetpoint,
     Mode,
@@ -159,7 +160,14 @@ class ParamChanged:
     value: float
 
 
-Event = SetpointReceived | StepRequested | ParamChanged
+@dataclass(frozen=True)
+class SpeedChanged:
+    """MAV_CMD_DO_CHANGE_SPEED: the airspeed position guidance flies (failsafe keeps best glide)."""
+
+    airspeed_m_s: float
+
+
+Event = SetpointReceived | StepRequested | ParamChanged | SpeedChanged
 
 
 def quaternion_to_roll_pitch(w: float, x: float, y: float, z: float) -> tuple[float, float]:
@@ -354,6 +362,15 @@ class VehicleEndpoint:
             result = self._request(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         elif cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
             result = self._request(mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+        elif cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            # param1 speed type (0 airspeed, 1 ground speed: a glider in still air flies both the
+            # same), param2 the speed in m/s, -1 = no change (MAVLink common.xml)
+            if p1 in (0, 1) and p2 == -1:
+                pass
+            elif p1 in (0, 1) and math.isfinite(p2) and 0 < p2 <= SPEED_MAX_M_S:
+                events.append(SpeedChanged(float(p2)))
+            else:
+                result = mavlink.MAV_RESULT_DENIED
         elif cmd == MAV_CMD_SIM_STEP:
             if math.isfinite(p1) and p1 >= 0.0:
                 events.append(StepRequested(float(p1), peer, *src))

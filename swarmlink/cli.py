@@ -23,6 +23,37 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    from .scenario import check
+
+    ok, text = check(args.file)
+    print(text, file=sys.stdout if ok else sys.stderr)
+    return 0 if ok else 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    from . import scenario
+    from .errors import ScenarioError
+
+    try:
+        scn = scenario.load(args.file) if args.file else scenario.default()
+        scn = scn.with_overrides(
+            seed=args.seed, mode=args.mode, units=args.units, speedup=args.speedup
+        )
+        from .swarm import check_radio
+
+        check_radio(scn)
+    except ScenarioError as err:
+        print(f"swarmlink run: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{scn.mode}-seed{scn.seed}"
+    from .orchestrator import run, summary
+
+    result = run(scn, out, progress=not args.quiet)
+    print(summary(scn, result, out, scn.mode))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarmlink", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -40,6 +71,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
+    run = sub.add_parser("run", help="run a scenario (default: the embedded one) and score it")
+    run.add_argument(
+        "file", nargs="?", default=None, help="scenario TOML (default: the embedded one)"
+    )
+    run.add_argument(
+        "--mode", choices=("fast", "sitl"), default=None, help="override scenario.mode"
+    )
+    run.add_argument("--seed", type=int, default=None, help="override scenario.seed")
+    run.add_argument("--out", default=None, help="run directory (default: runs/NAME-MODE-seedN)")
+    run.add_argument("--units", type=int, default=None, help="override the number of units")
+    run.add_argument("--speedup", type=float, default=None, help="override scenario.speedup (sitl)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
+    chk = sub.add_parser("check", help="validate a scenario file and print its summary")
+    chk.add_argument(
+        "file", nargs="?", default=None, help="scenario TOML (default: the embedded one)"
+    )
+    chk.set_defaults(func=_check)
     return parser
 
 

@@ -168,8 +168,10 @@ class Formation:
         alt_m: np.ndarray | None = None,
         known: np.ndarray | None = None,
         known_mask: np.ndarray | None = None,
+        rows: np.ndarray | None = None,
     ) -> None:
-        """Latch stage 1 → 2 and enter freeze.
+        """Latch stage 1 → 2 and enter freeze; with ``rows``, decide only for those units (an agent
+        decides for itself on what it knows).
 
         Rule (Remark 4.2.1 made decentralised): unit i of area a switches when every unit of a it
         knows of — itself included — is inside the stage-1 circle and it knows at least
@@ -189,6 +191,8 @@ class Formation:
         for a, area in enumerate(self.areas):
             members = self.assignment == a
             cand = np.flatnonzero(members & (self.stage == STAGE_COHESIVE))
+            if rows is not None:
+                cand = np.intersect1d(cand, rows)
             if cand.size == 0:
                 continue
             centre, radius = area.circle
@@ -217,8 +221,10 @@ class Formation:
         known: np.ndarray | None = None,
         known_mask: np.ndarray | None = None,
         update: bool = True,
+        rows: npt.ArrayLike | None = None,
     ) -> np.ndarray:
-        """u_i for every unit (complex N); zero for units that left. Updates the stage latch first.
+        """u_i for every unit (complex N), or only for ``rows``; zero for the others and for units
+        that left. Updates the stage latch first.
 
         ``z``/``v`` are each unit's own measured position and velocity; ``known``/``known_mask``
         what each unit knows of the others (full knowledge if omitted).
@@ -229,8 +235,9 @@ class Formation:
         if z.size != n or v.size != n:
             raise ParameterError(f"z and v: expected {n} units, got {z.size} and {v.size}")
         alt = None if alt_m is None else np.asarray(alt_m, float)
+        sel = None if rows is None else np.asarray(rows, dtype=int).ravel()
         if update:
-            self.update_stage(z, alt, known, known_mask)
+            self.update_stage(z, alt, known, known_mask, sel)
         u = np.zeros(n, dtype=np.complex128)
         act = self.active
         if not act.any():
@@ -243,6 +250,8 @@ class Formation:
             peer_mask = peer_mask & act[None, :]
         for a, area in enumerate(self.areas):
             idx = np.flatnonzero(self.assignment == a)
+            if sel is not None:
+                idx = np.intersect1d(idx, sel)
             if idx.size == 0:
                 continue
             p = area.params

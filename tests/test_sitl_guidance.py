@@ -128,6 +128,16 @@ def test_position_setpoint_orbits_the_point_at_the_commanded_radius() -> None:
     assert_inside_envelope(f.since(5.0))
 
 
+def test_do_change_speed_sets_the_airspeed_of_position_guidance() -> None:
+    f = Flight()
+    f.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 12.0, 0, 0, 0, 0, 0))
+    f.send(M.MAVLink_param_set_message(1, 1, b"ORBIT_RADIUS_M", 60.0, M.MAV_PARAM_TYPE_REAL32))
+    f.fly(120.0, position_global(0.0, 150.0))
+    speeds = [s.airspeed_m_s for s in f.since(60.0)]
+    assert abs(sum(speeds) / len(speeds) - 12.0) < 1.0  # within 1 m/s of the commanded airspeed
+    assert_inside_envelope(f.since(5.0))
+
+
 def test_no_setpoint_for_more_than_1_s_flies_the_failsafe_orbit() -> None:
     f = Flight()
     f.fly(5.0, velocity(7.0, 0.0))

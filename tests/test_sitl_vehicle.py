@@ -148,6 +148,13 @@ def test_every_command_gets_an_ack(ep: VehicleEndpoint) -> None:
     assert cap & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert acks(gcs.command(M.MAV_CMD_NAV_TAKEOFF)) == [
         (M.MAV_CMD_NAV_TAKEOFF, M.MAV_RESULT_UNSUPPORTED)]
+    # DO_CHANGE_SPEED: airspeed 12 m/s accepted, a negative or NaN speed denied
+    assert acks(gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 0, 12.0)) == [
+        (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_ACCEPTED)]
+    assert acks(gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 0, -5.0)) == [
+        (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_DENIED)]
+    assert acks(gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 0, float("nan"))) == [
+        (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_DENIED)]
     # COMMAND_INT too, and the ACK is addressed to the sender
     gcs.send(M.MAVLink_command_int_message(1, 1, 0, M.MAV_CMD_DO_REPOSITION, 0, 0,
                                            0, 0, 0, 0, 0, 0, 0))

@@ -1,0 +1,404 @@
+"""`swarmlink run`: build a scenario's parts, run them (fast or sitl), record, score, summarise.
+
+Outputs in the run directory: ``outcome.json`` (resolved scenario, per-unit release/touchdown,
+metrics, versions — byte-identical for the same scenario and seed in fast mode), ``tracks.csv``
+(or ``.parquet``), ``flight.tlog``, ``can.blf``, ``plot.png``, and a one-screen summary on stdout.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import analysis, metrics
+from .scenario import Scenario
+from .swarm import FastSwarm, Recorder
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("swarmlink", "jsbsim", "pymavlink", "python-can", "cantools", "numpy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def _r(x: float, nd: int = 6) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(float(x), nd)
+
+
+def release_altitude_bound_m(scn: Scenario) -> float:
+    """The glider form of Prop 4.3.5 with the corrected t_m, per area; the largest.
+
+    t_m uses the reference-point dynamics (the thesis' point mass) from the release pattern; the
+    sink rate is the vehicle's at its airspeed (minisgs table, README), so h > w·t_m.
+    """
+    z0 = scn.release_positions()
+    assignment = scn.assignment()
+    worst = 0.0
+    for a, area in enumerate(scn.formation_areas()):
+        zz = z0[assignment == a]
+        if zz.size < 2 or not area.params.two_stage:
+            continue
+        centre, r = area.circle
+        d = np.abs(zz[:, None] - zz[None, :])
+        np.fill_diagonal(d, np.inf)
+        delta = d.min() / (1 + 1.01 * analysis.x_swarm_ratio(zz.size))
+        p = area.params
+        try:
+            b = analysis.convergence_time(
+                m=p.m,
+                k_F=p.k_F,
+                k_A1=p.k_A1,
+                length=area.contour.length,
+                k_M=p.k_M,
+                n_units=zz.size,
+                delta=delta,
+                eps0_m=abs(zz.mean() - centre),
+                upsilon0_m=float(np.max(np.abs(zz - zz.mean()))),
+                r_c_m=r,
+            )
+        except ValueError:
+            return math.nan  # the X-swarm hypothesis fails for this release: no bound
+        t_m = max(
+            b.corrected_s, float(np.max(np.abs(zz - centre)) - r) / scn.controller.ref_speed_max_m_s
+        )
+        worst = max(
+            worst, analysis.release_altitude_glider(t_m, sink_rate_m_s(scn.units.airspeed_m_s))
+        )
+    return worst
+
+
+#: minisgs sink rate by airspeed, measured with our SITL (README, Glider SITL): (m/s, m/s)
+MINISGS_SINK = (
+    (5.2, 0.25),
+    (6.0, 0.24),
+    (7.0, 0.19),
+    (8.0, 0.28),
+    (10.0, 0.54),
+    (12.0, 0.94),
+    (15.0, 1.83),
+)
+
+
+def sink_rate_m_s(airspeed_m_s: float) -> float:
+    v, w = zip(*MINISGS_SINK, strict=True)
+    return float(np.interp(airspeed_m_s, v, w))
+
+
+def outcome(
+    scn: Scenario,
+    rec: Recorder,
+    hub_delivered: np.ndarray,
+    hub_dropped: np.ndarray,
+    duration_s: float,
+    lost: list[int],
+) -> dict[str, Any]:
+    frame = scn.origin
+    z0 = scn.release_positions()
+    assignment = scn.assignment()
+    contours = scn.contours()
+    units = []
+    deployed = []
+    inside_flags = []
+    for k, w in enumerate(rec.watch):
+        rel_lat, rel_lon, _ = frame.to_geodetic(z0[k].real, z0[k].imag, 0.0)
+        entry: dict[str, Any] = {
+            "id": k + 1,
+            "area": scn.areas[int(assignment[k])].name,
+            "release": {
+                "lat_deg": _r(float(rel_lat), 7),
+                "lon_deg": _r(float(rel_lon), 7),
+                "x_m": _r(z0[k].real, 3),
+                "y_m": _r(z0[k].imag, 3),
+                "alt_m": scn.units.alt_m,
+            },
+            "lost": k in lost,
+        }
+        if w.touchdown is not None and k not in lost:
+            z = complex(frame.to_complex(np.array([w.touchdown[0]]), np.array([w.touchdown[1]]))[0])
+            inside = bool(contours[int(assignment[k])].winding_number([z])[0])
+            entry["touchdown"] = {
+                "lat_deg": _r(w.touchdown[0], 7),
+                "lon_deg": _r(w.touchdown[1], 7),
+                "x_m": _r(z.real, 3),
+                "y_m": _r(z.imag, 3),
+                "t_s": _r(w.touchdown_t_s, 3),
+            }
+            entry["inside"] = inside
+            deployed.append(z)
+            inside_flags.append(inside)
+        else:
+            entry["touchdown"] = None
+            entry["inside"] = False
+        units.append(entry)
+    zd = np.array(deployed, complex)
+    m: dict[str, Any] = {"units_deployed": int(zd.size), "units_lost": len(lost)}
+    m["inside_fraction"] = _r(float(np.mean(inside_flags)) if inside_flags else 0.0)
+    if zd.size >= 2:
+        m["min_separation_m"] = _r(metrics.min_separation(zd), 3)
+        nn_mean, nn_cv = metrics.nn_stats(zd)
+        m["nn_mean_m"], m["nn_cv"] = _r(nn_mean, 3), _r(nn_cv)
+        area_of = assignment[
+            [k for k in range(len(rec.watch)) if units[k]["touchdown"] is not None]
+        ]
+        ratios, cover = [], []
+        for a, c in enumerate(contours):
+            za = zd[area_of == a]
+            if za.size >= 2:
+                ratios.append(metrics.hex_ratio(c, za))
+                cover.append(metrics.coverage_fraction(c, za))
+        m["hex_ratio"] = _r(float(np.mean(ratios))) if ratios else None
+        m["coverage_fraction"] = _r(float(np.mean(cover))) if cover else None
+    else:
+        m.update(
+            min_separation_m=None,
+            nn_mean_m=None,
+            nn_cv=None,
+            hex_ratio=None,
+            coverage_fraction=None,
+        )
+    switch = _stage_switch(rec, scn)
+    m["stage_switch_t_s"], m["stage_switch_alt_m"] = _r(switch[0], 3), _r(switch[1], 3)
+    m["release_altitude_bound_m"] = _r(release_altitude_bound_m(scn), 3)
+    m["duration_s"] = _r(duration_s, 3)
+    total = int(hub_delivered.sum() + hub_dropped.sum())
+    m["packet_delivery_ratio"] = _r(float(hub_delivered.sum()) / total) if total else None
+    m["packets_delivered"], m["packets_dropped"] = int(hub_delivered.sum()), int(hub_dropped.sum())
+    m["radio_energy_mJ"] = _r(float(rec.energy_mJ.sum()), 3)
+    return {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
+
+
+def _stage_switch(rec: Recorder, scn: Scenario) -> tuple[float, float]:
+    """First time any unit's controller ran stage 2, and the mean altitude of the units then."""
+    first = [(r.t_s, k) for k, r in rec.tracks if r.stage >= 2]
+    if not first:
+        return math.nan, math.nan
+    t = min(first)[0]
+    alts = [r.alt_m for _, r in rec.tracks if abs(r.t_s - t) < 1e-9]
+    return t, float(np.mean(alts)) if alts else math.nan
+
+
+def write_tracks(scn: Scenario, rec: Recorder, out_dir: Path) -> Path:
+    frame = scn.origin
+    rows = sorted(rec.tracks, key=lambda kr: (round(kr[1].t_s, 6), kr[0]))
+    cols = [
+        "t",
+        "unit",
+        "lat",
+        "lon",
+        "alt",
+        "x",
+        "y",
+        "vx",
+        "vy",
+        "stage",
+        "setpoint",
+        "ref_x",
+        "ref_y",
+    ]
+    data = []
+    if rows:
+        z = np.array([r.z for _, r in rows])
+        lat, lon, _ = frame.to_geodetic(z.real, z.imag, np.zeros(z.size))
+        for n, (k, r) in enumerate(rows):
+            data.append(
+                [
+                    round(r.t_s, 3),
+                    k + 1,
+                    round(float(lat[n]), 7),
+                    round(float(lon[n]), 7),
+                    round(r.alt_m, 2),
+                    round(r.z.real, 2),
+                    round(r.z.imag, 2),
+                    round(r.v.real, 2),
+                    round(r.v.imag, 2),
+                    r.stage,
+                    r.setpoint,
+                    round(r.z_ref.real, 2),
+                    round(r.z_ref.imag, 2),
+                ]
+            )
+    if scn.outputs.tracks == "parquet":
+        import pandas as pd  # optional: only for parquet tracks
+
+        path = out_dir / "tracks.parquet"
+        pd.DataFrame(data, columns=cols).to_parquet(path)
+        return path
+    path = out_dir / "tracks.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        w.writerows(data)
+    return path
+
+
+def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from .reproduce.plots import draw_contour
+
+    fig = Figure(figsize=(8, 7), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    for k, c in enumerate(scn.contours()):
+        draw_contour(ax, c, "deployment area" if k == 0 else None, color="tab:green", lw=2)
+    for k, o in enumerate(scn.obstacle_contours()):
+        draw_contour(ax, o, "obstacle" if k == 0 else None, color="tab:gray", lw=1.5)
+    for a, area in enumerate(scn.formation_areas()):
+        centre, r = area.circle
+        t = np.linspace(0, 2 * np.pi, 200)
+        ring = centre + r * np.exp(1j * t)
+        ax.plot(
+            ring.real,
+            ring.imag,
+            ":",
+            color="tab:green",
+            lw=1,
+            label="stage-1 circle" if a == 0 else None,
+        )
+    by_unit: dict[int, list] = {}
+    for k, r in rec.tracks:
+        by_unit.setdefault(k, []).append(r)
+    switch_t = result["metrics"]["stage_switch_t_s"]
+    for k, recs in sorted(by_unit.items()):
+        z = np.array([r.z for r in recs])
+        ax.plot(
+            z.real,
+            z.imag,
+            lw=0.6,
+            color="tab:blue",
+            alpha=0.6,
+            label="glider paths" if k == 0 else None,
+        )
+        zr = np.array([r.z_ref for r in recs])
+        ax.plot(
+            zr.real,
+            zr.imag,
+            lw=0.8,
+            ls="--",
+            color="tab:orange",
+            alpha=0.8,
+            label="reference points" if k == 0 else None,
+        )
+        if switch_t is not None:
+            at = [r for r in recs if abs(r.t_s - switch_t) < 1e-6]
+            if at:
+                ax.plot(
+                    at[0].z.real,
+                    at[0].z.imag,
+                    "o",
+                    color="tab:red",
+                    ms=4,
+                    label="stage switch" if k == 0 else None,
+                )
+    z0 = scn.release_positions()
+    ax.plot(z0.real, z0.imag, "x", color="tab:blue", ms=7, label="release")
+    td = [
+        (u["touchdown"]["x_m"], u["touchdown"]["y_m"], u["inside"])
+        for u in result["units"]
+        if u["touchdown"]
+    ]
+    if td:
+        x, y, ins = map(np.array, zip(*td, strict=True))
+        ax.plot(x[ins], y[ins], "o", color="black", ms=6, label="touchdown (inside)")
+        if (~ins).any():
+            ax.plot(
+                x[~ins],
+                y[~ins],
+                "o",
+                mfc="none",
+                mec="tab:red",
+                ms=8,
+                mew=2,
+                label="touchdown (outside)",
+            )
+    lost = [u for u in result["units"] if u["lost"]]
+    for k, u in enumerate(lost):
+        ax.plot(
+            u["release"]["x_m"],
+            u["release"]["y_m"],
+            "+",
+            color="tab:red",
+            ms=12,
+            mew=2,
+            label="lost unit (released here)" if k == 0 else None,
+        )
+    m = result["metrics"]
+    ax.set_title(
+        f"{scn.name}: {m['units_deployed']} deployed, inside {m['inside_fraction']:.0%}, "
+        f"hex ratio {m['hex_ratio']}, PDR {m['packet_delivery_ratio']}"
+    )
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    path = out_dir / "plot.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> str:
+    m = result["metrics"]
+    lines = [
+        f"swarmlink run: {scn.name} ({mode} mode, seed {scn.seed}) -> {out_dir}",
+        f"  units: {scn.n_units} released, {m['units_deployed']} deployed, {m['units_lost']} lost",
+        f"  inside fraction {m['inside_fraction']}, min separation {m['min_separation_m']} m "
+        f"(d_0 {scn.controller.d_0_m} m), hex ratio {m['hex_ratio']}, coverage {m['coverage_fraction']}",
+        f"  stage switch at t = {m['stage_switch_t_s']} s, {m['stage_switch_alt_m']} m up; release bound "
+        f"{m['release_altitude_bound_m']} m (released at {scn.units.alt_m} m)",
+        f"  radio: packet delivery {m['packet_delivery_ratio']} ({m['packets_delivered']} relayed, "
+        f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
+        f"  sim time {m['duration_s']} s; files: outcome.json tracks plot.png flight.tlog can.blf",
+    ]
+    return "\n".join(lines)
+
+
+def write_outputs(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> None:
+    (out_dir / "outcome.json").write_text(json.dumps(result, indent=2, sort_keys=False) + "\n")
+    write_tracks(scn, rec, out_dir)
+    if scn.outputs.plot:
+        plot(scn, rec, result, out_dir)
+
+
+def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    rec = Recorder(out_dir, scn)
+    swarm = FastSwarm(scn, rec)
+    bar = tqdm(total=round(scn.time_limit_s), unit="sim s", disable=not progress, file=sys.stderr)
+
+    def tick(t_s: float, landed: int) -> None:
+        bar.n = round(t_s)
+        bar.set_postfix_str(f"landed {landed}/{scn.n_units}", refresh=False)
+        bar.update(0)
+
+    try:
+        duration = swarm.run(tick)
+    finally:
+        bar.close()
+        rec.close()
+    lost = sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in swarm.dead)
+    result = outcome(scn, rec, swarm.hub.delivered, swarm.hub.dropped, duration, lost)
+    write_outputs(scn, rec, result, out_dir)
+    return result
+
+
+def run(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    if scn.mode == "sitl":
+        from .processes import run_sitl
+
+        return run_sitl(scn, out_dir, progress=progress)
+    return run_fast(scn, out_dir, progress=progress)

@@ -1,0 +1,273 @@
+"""sitl mode: every part of the scenario as a real process on 127.0.0.1, supervised.
+
+Started in order, each printing its address on its first stdout line: the CAN bus server
+(``swarmlink-radio bus``), the radio host (``python -m swarmlink.radiohost``: the MicaZ firmware of
+every unit and the RF medium), the swarm hub (``python -m swarmlink.hub``), N ``swarmlink-sitl``
+(``--instance i``, OS-chosen ports, streaming to this process with ``--out``) and N
+``swarmlink-agent``. This process records the vehicles' MAVLink (tlog) and the CAN bus (BLF),
+shows progress, and stops when every unit has landed or is lost, or at the time limit. A child that
+dies is recorded and the run goes on; on exit (or Ctrl-C) every child is stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import selectors
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from .agent import read_track
+from .can.bus import open_bus, remote_spec
+from .errors import SwarmlinkError
+from .mavlink.transport import UdpTransport
+from .procutil import scenario_argv
+from .scenario import Scenario
+from .swarm import Recorder, check_radio, release_states
+
+STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
+STOP_S = 10.0
+
+
+class ChildError(SwarmlinkError, RuntimeError):
+    """A child process did not start (names the command and what it printed)."""
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen[str]
+    log: IO[str]
+    first_line: str = ""
+    died_at_s: float | None = None
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+
+@dataclass
+class Supervisor:
+    out_dir: Path
+    children: list[Child] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+
+    def start(self, name: str, argv: list[str]) -> Child:
+        log = open(self.out_dir / "logs" / f"{name}.log", "w")
+        proc = subprocess.Popen(
+            argv, stdout=subprocess.PIPE, stderr=log, text=True, stdin=subprocess.DEVNULL
+        )
+        child = Child(name, proc, log)
+        self.children.append(child)
+        assert proc.stdout is not None
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        end = time.monotonic() + STARTUP_S
+        while time.monotonic() < end:
+            if sel.select(timeout=0.5):
+                line = proc.stdout.readline()
+                if line:
+                    child.first_line = line.strip()
+                    return child
+            if proc.poll() is not None:
+                break
+        log.flush()
+        tail = (self.out_dir / "logs" / f"{name}.log").read_text()[-800:]
+        raise ChildError(
+            f"{name} ({' '.join(argv)}) did not start: exit {proc.poll()}; stderr: {tail}"
+        )
+
+    def check(self, t_s: float) -> list[Child]:
+        """Children that died since the last check; each is recorded once."""
+        dead = []
+        for c in self.children:
+            if c.died_at_s is None and not c.alive:
+                c.died_at_s = t_s
+                self.events.append(
+                    {
+                        "t_s": round(t_s, 3),
+                        "process": c.name,
+                        "event": "died",
+                        "exit_code": c.proc.returncode,
+                    }
+                )
+                dead.append(c)
+        return dead
+
+    def stop_all(self) -> None:
+        for c in reversed(self.children):
+            if c.alive:
+                c.proc.terminate()
+        end = time.monotonic() + STOP_S
+        for c in reversed(self.children):
+            try:
+                c.proc.wait(max(0.1, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                c.proc.kill()
+                c.proc.wait()
+            c.log.close()
+            if c.proc.stdout is not None:
+                c.proc.stdout.close()
+
+
+def _py(*args: str) -> list[str]:
+    return [sys.executable, "-m", *args]
+
+
+def run_sitl(
+    scn: Scenario,
+    out_dir: Path,
+    progress: bool = True,
+    kill_sitl_at: dict[int, float] | None = None,
+) -> dict[str, Any]:
+    """Run ``scn`` as real processes. ``kill_sitl_at`` {unit: sim s} kills those SITLs mid-run
+    (fault injection for tests and drills)."""
+    from tqdm import tqdm
+
+    from .orchestrator import outcome, write_outputs
+
+    check_radio(scn)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "logs").mkdir(exist_ok=True)
+    sup = Supervisor(out_dir)
+    rec = Recorder(out_dir, scn)
+    listener = UdpTransport()  # the SITLs' --out streams
+    s_argv = scenario_argv(scn)
+    kill_sitl_at = dict(kill_sitl_at or {})
+    sitl_port: dict[int, int] = {}
+    bus = None
+    t_sim = 0.0
+    dead_units: set[int] = set()
+    bar = tqdm(total=round(scn.time_limit_s), unit="sim s", disable=not progress, file=sys.stderr)
+    try:
+        bus_child = sup.start("canbus", _py("firmware_sim", "bus", "--port", "0"))
+        spec = remote_spec(int(bus_child.first_line.split()[-1]))
+        sup.start("radiohost", _py("swarmlink.radiohost", *s_argv, "--bus", spec))
+        hub = sup.start(
+            "hub",
+            _py(
+                "swarmlink.hub",
+                *s_argv,
+                "--bus",
+                spec,
+                "--port",
+                "0",
+                "--counters",
+                str(out_dir / "hub.json"),
+            ),
+        )
+        hub_port = int(hub.first_line.rsplit(":", 1)[-1])
+        out = f"udp:127.0.0.1:{listener.local_address[1]}"
+        for k, st in enumerate(release_states(scn)):
+            c = sup.start(
+                f"sitl-{k + 1}",
+                _py(
+                    "sitl",
+                    "--instance",
+                    str(k),
+                    "--port",
+                    "0",
+                    "--speedup",
+                    repr(scn.speedup),
+                    "--out",
+                    out,
+                    "--lat",
+                    repr(st.lat_deg),
+                    "--lon",
+                    repr(st.lon_deg),
+                    "--alt-m",
+                    repr(st.alt_m),
+                    "--terrain-alt-m",
+                    repr(st.terrain_alt_m),
+                    "--heading-deg",
+                    repr(st.heading_deg),
+                    "--airspeed-m-s",
+                    repr(st.airspeed_m_s),
+                    "--aircraft",
+                    scn.units.aircraft,
+                ),
+            )
+            sitl_port[k] = int(c.first_line.rsplit(":", 1)[-1])
+        for k in range(scn.n_units):
+            sup.start(
+                f"agent-{k + 1}",
+                _py(
+                    "swarmlink.agent",
+                    *s_argv,
+                    "--unit",
+                    str(k),
+                    "--vehicle",
+                    f"127.0.0.1:{sitl_port[k]}",
+                    "--hub",
+                    f"127.0.0.1:{hub_port}",
+                    "--bus",
+                    spec,
+                    "--tracks",
+                    str(out_dir / f"agent-{k + 1}.csv"),
+                ),
+            )
+        bus = open_bus(spec)
+        unit_of_port = {p: k for k, p in sitl_port.items()}
+        t0 = time.monotonic()
+        while True:
+            t_sim = (time.monotonic() - t0) * scn.speedup
+            got = listener.recv(timeout_s=0.02)
+            while got is not None:
+                data, addr = got
+                unit = unit_of_port.get(addr[1]) if isinstance(addr, tuple) else None
+                if unit is not None:
+                    rec.vehicle(unit, data, t_sim, stamp_s=time.time())
+                got = listener.recv(timeout_s=0)
+            while (frame := bus.recv(timeout=0)) is not None:
+                rec.can(frame)
+            for unit, t_kill in list(kill_sitl_at.items()):
+                if t_sim >= t_kill:
+                    victim = next(c for c in sup.children if c.name == f"sitl-{unit + 1}")
+                    victim.proc.kill()
+                    sup.events.append(
+                        {"t_s": round(t_sim, 3), "process": victim.name, "event": "killed"}
+                    )
+                    del kill_sitl_at[unit]
+            for c in sup.check(t_sim):
+                if c.name.startswith("sitl-"):
+                    dead_units.add(int(c.name.split("-")[1]) - 1)
+            landed = sum(w.touchdown is not None for w in rec.watch)
+            bar.n = min(round(t_sim), bar.total)
+            bar.set_postfix_str(f"landed {landed}/{scn.n_units}", refresh=False)
+            bar.update(0)
+            done = all(w.touchdown is not None or k in dead_units for k, w in enumerate(rec.watch))
+            if done or t_sim >= scn.time_limit_s:
+                break
+    finally:
+        bar.close()
+        if bus is not None:
+            bus.shutdown()
+        sup.stop_all()
+        listener.close()
+        rec.close()
+    for k in range(scn.n_units):
+        path = out_dir / f"agent-{k + 1}.csv"
+        if path.exists():
+            with open(path, newline="") as fh:
+                rec.tracks.extend((k, read_track(row)) for row in csv.DictReader(fh))
+    counters = _hub_counters(out_dir / "hub.json", scn.n_units)
+    lost = sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in dead_units)
+    result = outcome(scn, rec, counters[0], counters[1], t_sim, lost)
+    result["events"] = sup.events
+    write_outputs(scn, rec, result, out_dir)
+    return result
+
+
+def _hub_counters(path: Path, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The hub's per-link counters; zeros (and a NaN delivery ratio) if the hub died unrecorded."""
+    try:
+        data = json.loads(path.read_text())
+        return np.asarray(data["delivered"]), np.asarray(data["dropped"])
+    except (OSError, ValueError, KeyError):
+        return np.zeros((n, n)), np.zeros((n, n))

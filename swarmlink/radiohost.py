@@ -1,0 +1,49 @@
+"""The radio host of a sitl-mode run: every unit's MicaZ firmware and the RF medium, one process.
+
+The same objects as fast mode (:func:`swarmlink.swarm.radio_nodes`, :func:`swarmlink.swarm.air`),
+served on a real python-can bus at the scenario's speedup.
+
+    python -m swarmlink.radiohost --scenario FILE|default --bus remote:127.0.0.1:PORT
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+
+from firmware_sim.loop import Router, serve
+
+from .can.bus import open_bus
+from .errors import SwarmlinkError
+from .procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
+from .swarm import air, radio_nodes
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="swarmlink-radiohost", description=__doc__)
+    add_scenario_args(p)
+    p.add_argument("--bus", required=True, help="python-can bus spec, e.g. remote:127.0.0.1:PORT")
+    args = p.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING, format="%(asctime)s radiohost %(levelname)s %(message)s"
+    )
+    try:
+        scn = scenario_from(args)
+        router = Router([*radio_nodes(scn), air(scn)])
+        bus = open_bus(args.bus)
+    except (SwarmlinkError, ValueError, OSError) as err:
+        print(f"swarmlink-radiohost: {err}", file=sys.stderr)
+        return 2
+    should_stop = stop_flag()
+    print("ready", flush=True)
+    try:
+        serve(router, bus, clock=sim_clock(scn.speedup), should_stop=should_stop, tick_s=0.05)
+    finally:
+        bus.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

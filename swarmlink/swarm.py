@@ -1,0 +1,292 @@
+"""One scenario's parts, and the fast mode that runs them in one process, lock-stepped and seeded.
+
+The parts are the same objects in both modes: per unit a :class:`sitl.node.SitlNode` (JSBSim
+glider + MAVLink endpoint), an :class:`~swarmlink.agent.Agent` and a MicaZ
+:class:`firmware_sim.node.RadioNode`; once per swarm the :class:`firmware_sim.air.Air` (RF medium
+on CAN) and the :class:`~swarmlink.hub.SwarmHub`. In fast mode one loop steps them on integer
+ticks of the controller period: vehicles advance, their datagrams reach the agents, the radios
+tick, the agents tick, their setpoints reach the vehicles and their broadcasts go through the hub.
+The order is fixed, so a seed fixes the outcome.
+
+The swarm's radios are mesh peers (§5.1): every unit broadcasts, the medium reports who heard
+whom, and the hub relays positions over exactly those links. The link budget of a bare MicaZ
+(−39 dBm at 10 cm, −95 dBm sensitivity: ~60 m in free space) cannot span a swarm released a
+kilometre out, so the swarm's channel adds 34 dB: a CC2591-class range extender (+22 dB PA,
++6 dB LNA) and 3 dBi antennas at both ends (R_0 = −5 dBm), about 3 km of free-space range at full
+power. Scenario ``radio.medium`` keys override any :class:`firmware_sim.medium.ChannelParams` field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+import numpy as np
+
+from firmware_sim.air import Air
+from firmware_sim.loop import Router
+from firmware_sim.medium import ChannelParams, Medium
+from firmware_sim.node import NodeConfig, RadioNode
+from sitl.fdm import InitialState
+from sitl.node import SitlNode, make_node
+
+from .agent import Agent, AgentConfig, TickRecord
+from .can import decode as can_decode
+from .can.record import open_writer
+from .clock import StepClock
+from .errors import ProtocolError, ScenarioError
+from .formation import Area
+from .hub import HubConfig, SwarmHub
+from .mavlink.codec import DatagramParser
+from .scenario import Scenario
+
+SWARM_R0_DBM = -5.0  # R_0 at 10 cm with the range extender and antennas (module doc), dBm
+RADIO_PERIOD_S = 1.0  # one position-size broadcast per unit per second on the radio mesh
+MESH_LAWS = ("all_to_all", "fixed")  # the swarm network is a mesh of peers (§5.1)
+_TOUCHDOWN = re.compile(r"touchdown (-?\d+\.\d+),(-?\d+\.\d+)")
+
+
+def channel_params(scn: Scenario) -> ChannelParams:
+    base = ChannelParams(r0_dbm=SWARM_R0_DBM)
+    names = {f.name for f in dataclasses.fields(ChannelParams)}
+    bad = sorted(set(scn.radio.medium) - names)
+    if bad:
+        raise ScenarioError(
+            f"{scn.source}: radio.medium: unknown key(s) {bad}; allowed: {sorted(names)}"
+        )
+    try:
+        return dataclasses.replace(base, **scn.radio.medium)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{scn.source}: radio.medium: {err}") from err
+
+
+def check_radio(scn: Scenario) -> None:
+    if scn.radio.law not in MESH_LAWS:
+        raise ScenarioError(
+            f"{scn.source}: radio.law: the swarm network is a mesh of peers; expected one of "
+            f"{', '.join(MESH_LAWS)}, got {scn.radio.law!r}"
+        )
+
+
+def agent_config(scn: Scenario, unit: int, areas: list[Area]) -> AgentConfig:
+    c = scn.controller
+    return AgentConfig(
+        unit=unit,
+        frame=scn.origin,
+        areas=tuple(areas),
+        assignment=tuple(int(a) for a in scn.assignment()),
+        obstacles=tuple(scn.obstacle_contours()),
+        output=c.output,
+        rate_hz=c.rate_hz,
+        ref_speed_max_m_s=c.ref_speed_max_m_s,
+        airspeed_m_s=scn.units.airspeed_m_s,
+        peer_age_limit_s=c.peer_age_limit_s,
+        own_stale_s=c.own_stale_s,
+        failsafe_s=c.failsafe_s,
+        freeze_alt_m=c.freeze_alt_m,
+        switch_quorum=c.switch_quorum,
+    )
+
+
+def hub_config(scn: Scenario) -> HubConfig:
+    return HubConfig(
+        n_units=scn.n_units,
+        frame=scn.origin,
+        range_m=scn.radio.range_m,
+        packet_loss=scn.radio.packet_loss,
+        seed=scn.seed,
+    )
+
+
+def release_states(scn: Scenario) -> list[InitialState]:
+    """Where each glider starts: the release pattern at the release altitude above the origin."""
+    z = scn.release_positions()
+    lat, lon, _ = scn.origin.to_geodetic(z.real, z.imag, np.zeros(z.size))
+    ground = scn.origin.alt0_m
+    return [
+        InitialState(
+            float(lat[k]),
+            float(lon[k]),
+            ground + scn.units.alt_m,
+            float(h),
+            scn.units.airspeed_m_s,
+            terrain_alt_m=ground,
+        )
+        for k, h in enumerate(scn.release_headings_deg())
+    ]
+
+
+def radio_nodes(scn: Scenario) -> list[RadioNode]:
+    return [
+        RadioNode(
+            NodeConfig(
+                node_id=k + 1,
+                role="peer",
+                law=scn.radio.law,
+                r_t_dbm=scn.radio.R_t_dbm,
+                period_s=RADIO_PERIOD_S,
+            )
+        )
+        for k in range(scn.n_units)
+    ]
+
+
+def air(scn: Scenario) -> Air:
+    z = scn.release_positions()
+    pos = np.c_[z.real, z.imag, np.full(z.size, scn.units.alt_m)]
+    medium = Medium(scn.n_units, channel_params(scn), rng=np.random.default_rng(scn.seed))
+    return Air(list(range(1, scn.n_units + 1)), pos, medium)
+
+
+# --- what a run leaves behind -----------------------------------------------------------------
+@dataclass
+class UnitWatch:
+    """A vehicle as seen on its MAVLink stream: last position, touchdown, landed."""
+
+    parser: DatagramParser = field(default_factory=DatagramParser)
+    lat_deg: float = math.nan
+    lon_deg: float = math.nan
+    alt_m: float = math.nan
+    touchdown: tuple[float, float] | None = None
+    touchdown_t_s: float = math.nan
+    last_heard_s: float = -math.inf
+
+
+class Recorder:
+    """tlog (MAVProxy's format: 8-byte big-endian µs timestamp + packet), CAN log (python-can
+    writer), per-tick tracks, and what the outcome needs from the streams."""
+
+    def __init__(self, out_dir: Path, scn: Scenario):
+        self.out_dir = out_dir
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self.n = scn.n_units
+        self.watch = [UnitWatch() for _ in range(self.n)]
+        self.tlog = open(out_dir / "flight.tlog", "wb") if scn.outputs.tlog else None
+        self.can_writer = open_writer(out_dir / "can.blf") if scn.outputs.can_log else None
+        self.tracks: list[tuple[int, TickRecord]] = []
+        self.energy_mJ = np.zeros(self.n)
+        self.can_frames = 0
+
+    def vehicle(self, unit: int, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
+        w = self.watch[unit]
+        for msg in w.parser.feed(data):
+            if self.tlog is not None:
+                self.tlog.write(struct.pack(">Q", int((t_s if stamp_s is None else stamp_s) * 1e6)))
+                self.tlog.write(bytes(msg.get_msgbuf()))
+            kind = msg.get_type()
+            w.last_heard_s = t_s
+            if kind == "GLOBAL_POSITION_INT":
+                w.lat_deg, w.lon_deg, w.alt_m = (
+                    msg.lat * 1e-7,
+                    msg.lon * 1e-7,
+                    msg.relative_alt / 1000.0,
+                )
+            elif kind == "STATUSTEXT" and w.touchdown is None:
+                m = _TOUCHDOWN.search(msg.text)
+                if m:
+                    w.touchdown = (float(m.group(1)), float(m.group(2)))
+                    w.touchdown_t_s = t_s
+
+    def setpoint(self, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
+        if self.tlog is not None:
+            self.tlog.write(struct.pack(">Q", int((t_s if stamp_s is None else stamp_s) * 1e6)))
+            self.tlog.write(data)
+
+    def can(self, msg: can.Message) -> None:
+        self.can_frames += 1
+        if self.can_writer is not None:
+            self.can_writer.on_message_received(msg)
+        try:
+            f = can_decode(msg)
+        except ProtocolError:
+            return
+        if f.name == "RADIO_STATUS" and 1 <= f.node_id <= self.n:
+            self.energy_mJ[f.node_id - 1] = float(f["energy_mJ"])
+
+    @property
+    def all_landed(self) -> bool:
+        return all(w.touchdown is not None for w in self.watch)
+
+    def close(self) -> None:
+        if self.tlog is not None:
+            self.tlog.close()
+        if self.can_writer is not None:
+            self.can_writer.stop()
+
+
+# --- fast mode ---------------------------------------------------------------------------------
+class FastSwarm:
+    """Every part of the scenario in this process over in-memory links, lock-stepped."""
+
+    def __init__(self, scn: Scenario, recorder: Recorder):
+        check_radio(scn)
+        self.scn = scn
+        self.rec = recorder
+        areas = scn.formation_areas()
+        self.clocks = [StepClock() for _ in range(scn.n_units)]
+        self.vehicles: list[SitlNode] = [
+            make_node(s, self.clocks[k], system_id=k + 1, aircraft=scn.units.aircraft)
+            for k, s in enumerate(release_states(scn))
+        ]
+        self.agents = [Agent(agent_config(scn, k, areas)) for k in range(scn.n_units)]
+        self.hub = SwarmHub(hub_config(scn))
+        self.radios = radio_nodes(scn)
+        self.router = Router([*self.radios, air(scn)])
+        self.t_s = 0.0
+        self.dead: set[int] = set()
+
+    def _can(self, frames: list[can.Message], t_s: float) -> None:
+        for m in frames:
+            self.rec.can(m)
+            self.hub.on_can(m, t_s)
+
+    def step(self) -> None:
+        dt = 1.0 / self.scn.controller.rate_hz
+        self.t_s = t = self.t_s + dt
+        for k, (clk, veh) in enumerate(zip(self.clocks, self.vehicles, strict=True)):
+            if k in self.dead:
+                continue
+            clk.advance(dt)
+            veh.advance()
+            for pkt in veh.data_to_send():
+                self.rec.vehicle(k, pkt, t)
+                self.agents[k].on_vehicle(pkt, t)
+        self._can(self.router.tick(t), t)
+        for k, ag in enumerate(self.agents):
+            out = ag.tick(t)
+            for data in out.to_vehicle:
+                self.rec.setpoint(data, t)
+                if k not in self.dead:
+                    self.vehicles[k].receive(data, ("agent", k))
+            for data in out.to_swarm:
+                for dst, copy in self.hub.on_datagram(k, data, t):
+                    self.agents[dst].on_swarm(copy, t)
+            for m in out.to_can:
+                self.rec.can(m)
+                self._can(self.router.receive(m, t), t)
+            if out.record is not None:
+                self.rec.tracks.append((k, out.record))
+
+    def kill(self, unit: int) -> None:
+        """The unit's vehicle stops (a dead SITL): no more datagrams, no more setpoints taken."""
+        self.dead.add(unit)
+
+    def run(self, progress: Callable[[float, int], None] | None = None) -> float:
+        limit = self.scn.time_limit_s
+        while self.t_s < limit - 1e-9:
+            self.step()
+            if progress is not None:
+                progress(self.t_s, sum(w.touchdown is not None for w in self.rec.watch))
+            if all(w.touchdown is not None or k in self.dead for k, w in enumerate(self.rec.watch)):
+                break
+        return self.t_s
+
+
+def lost_units(rec: Recorder, dead: set[int]) -> list[int]:
+    return sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in dead)
