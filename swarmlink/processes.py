@@ -260,6 +260,8 @@ def run_sitl(
     lost = sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in dead_units)
     result = outcome(scn, rec, counters[0], counters[1], t_sim, lost)
     result["events"] = sup.events
+    rtf = [w.real_time_factor for w in rec.watch if np.isfinite(w.real_time_factor)]
+    result["sitl"] = {"speedup": scn.speedup, "real_time_factor": float(np.median(rtf)) if rtf else None}
     write_outputs(scn, rec, result, out_dir)
     return result
 

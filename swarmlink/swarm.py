@@ -156,6 +156,23 @@ class UnitWatch:
     touchdown: tuple[float, float] | None = None
     touchdown_t_s: float = math.nan
     last_heard_s: float = -math.inf
+    # (vehicle time_boot_ms, recorder stamp) of the first and the latest position: real-time factor
+    first_boot: tuple[int, float] | None = None
+    last_boot: tuple[int, float] | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        if (
+            self.first_boot is None
+            or self.last_boot is None
+            or self.last_boot[1] <= self.first_boot[1]
+        ):
+            return math.nan
+        return (
+            (self.last_boot[0] - self.first_boot[0])
+            / 1000.0
+            / (self.last_boot[1] - self.first_boot[1])
+        )
 
 
 class Recorder:
@@ -187,6 +204,8 @@ class Recorder:
                     msg.lon * 1e-7,
                     msg.relative_alt / 1000.0,
                 )
+                w.last_boot = (int(msg.time_boot_ms), t_s if stamp_s is None else stamp_s)
+                w.first_boot = w.first_boot or w.last_boot
             elif kind == "STATUSTEXT" and w.touchdown is None:
                 m = _TOUCHDOWN.search(msg.text)
                 if m:

@@ -1,0 +1,130 @@
+"""End-to-end figures (not a test), each beside a baseline measured in the same run.
+
+    python bench/e2e.py [--sitl]            # --sitl adds the sitl-mode real-time factors (minutes)
+
+1. Agent latency, GLOBAL_POSITION_INT in -> setpoint out (the sans-I/O core: parse, controller,
+   reference step, encode), p50/p99 at N = 12 and 50 peers known (target p99 <= 5 ms).
+2. Fast-mode throughput ÷ bare JSBSim stepping of the same N gliders for the same sim time
+   (target >= 0.3): what the agents, radios, hub and recording cost on top of the flight model.
+3. (--sitl) sitl-mode real-time factor at N = 12, 25, 50: sim seconds the vehicles advanced per
+   wall second with every process running, against the speedup asked for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import jsbsim  # noqa: E402
+
+from sitl.fdm import aircraft_path  # noqa: E402
+from swarmlink import scenario  # noqa: E402
+from swarmlink.agent import Agent  # noqa: E402
+from swarmlink.mavlink.codec import Encoder, mavlink  # noqa: E402
+from swarmlink.swarm import FastSwarm, Recorder, agent_config  # noqa: E402
+
+M = mavlink
+
+
+def position(scn: scenario.Scenario, sysid: int, east: float, north: float, t_ms: int) -> bytes:
+    lat, lon, _ = scn.origin.to_geodetic(east, north, 0.0)
+    msg = M.MAVLink_global_position_int_message(
+        t_ms, round(float(lat) * 1e7), round(float(lon) * 1e7), 0, 150_000, 1000, 0, 0, 0
+    )
+    return Encoder(sysid, 1).pack(msg)
+
+
+def agent_latency(n: int, ticks: int = 400) -> tuple[float, float]:
+    scn = scenario.default().with_overrides(units=n)
+    agent = Agent(agent_config(scn, 0, scn.formation_areas()))
+    z0 = scn.release_positions()
+    for j in range(1, n):
+        agent.on_swarm(position(scn, j + 1, z0[j].real, z0[j].imag, 0), 0.0)
+    lat_ms = []
+    for k in range(ticks):
+        t = 0.1 * (k + 1)
+        pkt = position(scn, 1, z0[0].real + k, z0[0].imag, int(t * 1000))
+        for j in range(1, n):  # keep the peers fresh (outside the timed span)
+            agent.peers[j].t_rx_s = t
+        t0 = time.perf_counter()
+        agent.on_vehicle(pkt, t)
+        out = agent.tick(t)
+        lat_ms.append((time.perf_counter() - t0) * 1e3)
+        assert out.to_vehicle
+    lat_ms.sort()
+    return statistics.median(lat_ms), lat_ms[int(0.99 * len(lat_ms)) - 1]
+
+
+def bare_jsbsim_s(n: int, sim_s: float) -> float:
+    """Wall time for n bare JSBSim minisgs instances to fly sim_s at 100 Hz (the baseline)."""
+    fdms = []
+    for _ in range(n):
+        f = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
+        f.set_debug_level(0)
+        f.set_dt(0.01)
+        f.load_model("minisgs")
+        f["ic/h-sl-ft"] = 1000.0
+        f["ic/vc-kts"] = 23.0
+        f.run_ic()
+        fdms.append(f)
+    assert aircraft_path  # the SITL finds the same model
+    t0 = time.perf_counter()
+    for _ in range(round(sim_s / 0.01)):
+        for f in fdms:
+            f.run()
+    return time.perf_counter() - t0
+
+
+def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
+    scn = scenario.default().with_overrides(units=n)
+    scn = dataclasses.replace(scn, time_limit_s=sim_s)
+    with tempfile.TemporaryDirectory() as d:
+        rec = Recorder(Path(d), scn)
+        swarm = FastSwarm(scn, rec)
+        t0 = time.perf_counter()
+        swarm.run()
+        wall = time.perf_counter() - t0
+        rec.close()
+    return wall, bare_jsbsim_s(n, sim_s)
+
+
+def sitl_rtf(n: int, speedup: float, sim_s: float) -> float:
+    """Vehicle sim time advanced per wall second (median over units), every process running."""
+    from swarmlink.processes import run_sitl
+
+    scn = scenario.default().with_overrides(units=n, speedup=speedup)
+    scn = dataclasses.replace(scn, time_limit_s=sim_s)
+    with tempfile.TemporaryDirectory() as d:
+        return run_sitl(scn, Path(d), progress=False)["sitl"]["real_time_factor"]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--sitl", action="store_true", help="also measure sitl-mode real-time factors")
+    args = p.parse_args()
+    for n in (12, 50):
+        p50, p99 = agent_latency(n)
+        print(f"agent latency N={n}: p50 {p50:.2f} ms, p99 {p99:.2f} ms (target p99 <= 5 ms)")
+    for n in (12,):
+        wall, bare = fast_ratio(n, 60.0)
+        print(
+            f"fast mode N={n}, 60 sim s: {wall:.1f} s wall vs bare JSBSim {bare:.1f} s "
+            f"-> throughput ratio {bare / wall:.2f} (target >= 0.3)"
+        )
+    if args.sitl:
+        for n in (12, 25, 50):
+            rtf = sitl_rtf(n, speedup=5.0, sim_s=60.0)
+            print(
+                f"sitl mode N={n}: real-time factor {rtf:.2f} (speedup asked 5.0 -> ratio {rtf / 5.0:.2f})"
+            )
+
+
+if __name__ == "__main__":
+    main()
