@@ -49,7 +49,7 @@ def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
 
 
 def test_tlog_opens_with_pymavlink(default_run):
-    out, result = default_run
+    out, _ = default_run
     mlog = mavutil.mavlink_connection(str(out / "flight.tlog"), dialect="common")
     kinds: dict[str, int] = {}
     touchdowns = 0
