@@ -13,14 +13,17 @@ glider can follow), and sends the vehicle a setpoint that tracks the reference:
 * ``attitude``: SET_ATTITUDE_TARGET — bank proportional to the course error to the reference point
   (±``BANK_MAX_DEG``), a fixed glide pitch; the agent closes the guidance loop itself.
 
-Peers are known only through the swarm network (their GLOBAL_POSITION_INT, relayed by the hub when
-the RF medium delivers the link) and dropped after ``peer_age_limit_s``; a peer's stage travels in
-its agent's HEARTBEAT (component MAV_COMP_ID_ONBOARD_COMPUTER, ``custom_mode`` = stage). The stage
-rule with unheard peers is :meth:`swarmlink.formation.Formation.update_stage`'s: a unit switches
-when every unit it knows of is inside the stage-1 circle and it knows at least ``switch_quorum``
-of its area, or when it hears a unit that has switched. Own position older than ``own_stale_s``:
-hold (the reference stops, the last setpoint is repeated); older than ``failsafe_s``: no more
-setpoints, so the autopilot falls back to its own failsafe (our SITL orbits where it is).
+Peers are known only through the swarm network: each agent sends its own reference point
+(POSITION_TARGET_GLOBAL_INT, MAVLink's "current commanded position") and its vehicle's
+GLOBAL_POSITION_INT, relayed by the hub when the RF medium delivers the link; a peer counts with its
+reference when heard within ``peer_age_limit_s``, else with its vehicle's position. A peer's stage
+travels in its agent's HEARTBEAT (component MAV_COMP_ID_ONBOARD_COMPUTER, ``custom_mode`` = stage).
+The stage rule with unheard peers is :meth:`swarmlink.formation.Formation.update_stage`'s: a unit
+switches when every unit it knows of is inside the stage-1 circle and it knows at least
+``switch_quorum`` of its area, or when it hears a unit that has switched. Own position older than
+``own_stale_s``: hold (the reference stops, the last setpoint is repeated); older than
+``failsafe_s``: no more setpoints, so the autopilot falls back to its own failsafe (our SITL orbits
+where it is).
 """
 
 from __future__ import annotations
@@ -47,7 +50,6 @@ BANK_MAX_DEG = 30.0  # attitude mode: commanded bank limit
 BANK_PER_RAD = 40.0  # attitude mode: degrees of bank per radian of course error
 LANDED_ALT_M = 0.5  # a unit this close to the ground has landed: not a formation member any more
 SWARM_PERIOD_S = 0.5  # own position to the swarm network at most this often (2 Hz)
-REF_ACCEL_MAX_M_S2 = 1.0  # |u|/m of the reference point: about what a glider's turn can follow
 
 
 @dataclass(frozen=True)
@@ -147,7 +149,10 @@ class Agent:
         self.vehicle_parser = DatagramParser()
         self.swarm_parser = DatagramParser()
         self.own: Fix | None = None
-        self.peers: dict[int, Fix] = {}  # unit index -> last fix heard through the swarm network
+        self.peers: dict[
+            int, Fix
+        ] = {}  # unit index -> its vehicle's last GLOBAL_POSITION_INT heard
+        self.peer_refs: dict[int, Fix] = {}  # unit index -> its agent's last reference point heard
         self.peer_stage: dict[int, int] = {}
         self.z_ref: complex | None = None
         self.v_ref = 0j
@@ -165,6 +170,7 @@ class Agent:
         }
         self._next_command_s = 0.0
         self._next_radio_s = 0.0
+        self._next_ref_s = 0.0
 
     @property
     def stage(self) -> int:
@@ -202,18 +208,32 @@ class Agent:
                 fix = self._fix(msg, now_s)
                 if fix is not None:
                     self.peers[unit] = fix
+            elif kind == "POSITION_TARGET_GLOBAL_INT" and msg.get_srcComponent() == COMP_AGENT:
+                fix = self._fix(msg, now_s)
+                if fix is not None:
+                    self.peer_refs[unit] = fix
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == COMP_AGENT:
                 stage = int(msg.custom_mode)
                 if stage in (1, 2, 3):
                     self.peer_stage[unit] = max(stage, self.peer_stage.get(unit, 1))
 
     def _fix(self, msg: M.MAVLink_global_position_int_message, now_s: float) -> Fix | None:
-        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        if msg.get_type() == "GLOBAL_POSITION_INT":
+            lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        else:
+            lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             self.rejected_peer_msgs += 1
             return None
-        v = complex(msg.vy / 100.0, msg.vx / 100.0)  # NED cm/s -> east + i·north m/s
-        return Fix(lat, lon, msg.relative_alt / 1000.0, v, now_s, int(msg.time_boot_ms))
+        if msg.get_type() == "GLOBAL_POSITION_INT":
+            v = complex(msg.vy / 100.0, msg.vx / 100.0)  # NED cm/s -> east + i·north m/s
+            alt_m = msg.relative_alt / 1000.0
+        else:  # POSITION_TARGET_GLOBAL_INT: m/s, and alt carries the sender's height above ground
+            v, alt_m = complex(msg.vy, msg.vx), float(msg.alt)
+            if not (math.isfinite(alt_m) and math.isfinite(v.real) and math.isfinite(v.imag)):
+                self.rejected_peer_msgs += 1
+                return None
+        return Fix(lat, lon, alt_m, v, now_s, int(msg.time_boot_ms))
 
     def _local(self, fixes: list[Fix]) -> np.ndarray:
         """Local positions of several fixes in one pymap3d call (the laws' complex metres)."""
@@ -240,11 +260,16 @@ class Agent:
                 )
             self._next_command_s = now_s + 1.0
         visible = self._visible(now_s)
-        zs = self._local([own, *(self.peers[j] for j in visible)])
+        zs = self._local([own, *visible.values()])
         own_z = complex(zs[0])
-        peer_z = dict(zip(visible, zs[1:].tolist(), strict=True))
+        peer_z = {
+            j: (zj, f.alt_m) for (j, f), zj in zip(visible.items(), zs[1:].tolist(), strict=True)
+        }
         if self.z_ref is None:
             self.z_ref = own_z  # the reference starts where the unit is released
+        if now_s >= self._next_ref_s:  # peers reckon with our reference point (fixed-wing reality)
+            out.to_swarm.append(self._reference_msg(own))
+            self._next_ref_s = now_s + SWARM_PERIOD_S
         if now_s >= self._next_radio_s:  # tell the RF medium where this unit's radio is, 1 Hz
             out.to_can.append(
                 can_encode(
@@ -277,21 +302,27 @@ class Agent:
         )
         return out
 
-    def _visible(self, now_s: float) -> list[int]:
-        return [
-            j
-            for j, f in self.peers.items()
-            if now_s - f.t_rx_s <= self.cfg.peer_age_limit_s and f.alt_m > LANDED_ALT_M
-        ]
+    def _visible(self, now_s: float) -> dict[int, Fix]:
+        """Peers to reckon with now: each one's reference point if its agent was heard lately, else
+        its vehicle's position; never a landed one."""
+        limit = self.cfg.peer_age_limit_s
+        out: dict[int, Fix] = {}
+        for j in sorted(set(self.peers) | set(self.peer_refs)):
+            for f in (self.peer_refs.get(j), self.peers.get(j)):
+                if f is not None and now_s - f.t_rx_s <= limit:
+                    if f.alt_m > LANDED_ALT_M:
+                        out[j] = f
+                    break
+        return out
 
-    def _step_reference(self, peer_z: dict[int, complex]) -> None:
+    def _step_reference(self, peer_z: dict[int, tuple[complex, float]]) -> None:
         cfg, n, i = self.cfg, self.n_units, self.cfg.unit
         assert self.own is not None and self.z_ref is not None
         z = np.zeros(n, np.complex128)
         alt = np.full(n, np.inf)
         mask = np.zeros(n, bool)
-        for j, zj in peer_z.items():
-            z[j], alt[j], mask[j] = zj, self.peers[j].alt_m, True
+        for j, (zj, alt_j) in peer_z.items():
+            z[j], alt[j], mask[j] = zj, alt_j, True
         z[i], alt[i] = self.z_ref, self.own.alt_m
         v = np.zeros(n, np.complex128)
         v[i] = self.v_ref
@@ -307,8 +338,6 @@ class Agent:
             rows=[i],
         )[i]
         m = cfg.areas[cfg.assignment[i]].params.m
-        if abs(u) > m * REF_ACCEL_MAX_M_S2:  # a glider turns, it does not jump
-            u *= m * REF_ACCEL_MAX_M_S2 / abs(u)
         _, vr = integrate(
             np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, cfg.dt_s
         )
@@ -363,6 +392,28 @@ class Agent:
                 0,
                 0,
             )
+        return self.enc.pack(msg)
+
+    def _reference_msg(self, own: Fix) -> bytes:
+        """POSITION_TARGET_GLOBAL_INT, MAVLink's "current commanded position": the reference point."""
+        assert self.z_ref is not None
+        lat, lon, _ = self.cfg.frame.to_geodetic(self.z_ref.real, self.z_ref.imag, 0.0)
+        msg = M.MAVLink_position_target_global_int_message(
+            own.time_boot_ms,
+            M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            POS_ONLY & VEL_ONLY,
+            round(float(lat) * 1e7),
+            round(float(lon) * 1e7),
+            own.alt_m,
+            self.v_ref.imag,
+            self.v_ref.real,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
         return self.enc.pack(msg)
 
     def _heartbeat(self) -> bytes:

@@ -283,6 +283,28 @@ class Contour:
             shapely.distance(self._poly.exterior, shapely.points(zz.real, zz.imag)), dtype=float
         )
 
+    def inset(self, margin_m: float) -> Contour:
+        """The area shrunk by ``margin_m`` on every side (a negative GEOS buffer), sampled like this
+        one. A unit circling its reference point on a radius r lands inside γ if its reference stays
+        inside ``inset(r)``."""
+        if not (math.isfinite(margin_m) and margin_m >= 0):
+            raise ContourError(
+                f"{self.name}: inset margin_m={margin_m!r}: expected a finite number ≥ 0"
+            )
+        if margin_m == 0:
+            return self
+        shrunk = self._poly.buffer(-margin_m)
+        if shrunk.is_empty or shrunk.geom_type != "Polygon":
+            raise ContourError(
+                f"{self.name}: nothing (or several pieces) left after an inset of {margin_m} m"
+            )
+        ring = np.asarray(shrunk.exterior.coords)
+        return Contour(
+            ring[:, 0] + 1j * ring[:, 1],
+            name=f"{self.name} inset {margin_m:g} m",
+            max_segment_m=self.mean_segment_m,
+        )
+
     def translated(self, dz: complex) -> Contour:
         return Contour(self.z + dz, name=self.name)
 

@@ -135,6 +135,7 @@ class ControllerSpec:
     failsafe_s: float
     freeze_alt_m: float | None  # None: no freeze stage (§4.4.2)
     switch_quorum: float
+    guard_m: float  # reference points keep this far inside an area: the vehicle circles them
 
 
 @dataclass(frozen=True)
@@ -343,16 +344,16 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         release_center_m=units_t.pair("release_center_m", (-800.0, 0.0)),
         release_spacing_m=units_t.number("release_spacing_m", 60.0, gt=0),
         release_heading_deg=units_t.number("release_heading_deg", 90.0),
-        alt_m=units_t.number("alt_m", 300.0, gt=0),
+        alt_m=units_t.number("alt_m", 200.0, gt=0),
         aircraft=units_t.string("aircraft", "minisgs"),
-        airspeed_m_s=units_t.number("airspeed_m_s", 10.0, gt=0),
+        airspeed_m_s=units_t.number("airspeed_m_s", 12.0, gt=0),
     )
     controller = ControllerSpec(
         output=ctl.string("output", "position", choices=CONTROLLER_OUTPUTS),
         rate_hz=ctl.number("rate_hz", 10.0, gt=0),
-        mass_kg=ctl.number("mass_kg", 1.0, gt=0),
+        mass_kg=ctl.number("mass_kg", 100.0, gt=0),
         ref_speed_max_m_s=ctl.number(
-            "ref_speed_max_m_s", REF_SPEED_FRACTION * units.airspeed_m_s, gt=0
+            "ref_speed_max_m_s", round(REF_SPEED_FRACTION * units.airspeed_m_s, 9), gt=0
         ),
         d_0_m=ctl.number("d_0_m", 10.0, ge=0),
         d_c_m=ctl.number("d_c_m", math.inf, gt=0, allow_inf=True),
@@ -360,14 +361,15 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         own_stale_s=ctl.number("own_stale_s", 1.0, gt=0),
         failsafe_s=ctl.number("failsafe_s", 5.0, gt=0),
         freeze_alt_m=ctl.number("freeze_alt_m", None, gt=0),
-        switch_quorum=ctl.number("switch_quorum", 1.0, gt=0, le=1),
+        switch_quorum=ctl.number("switch_quorum", 0.75, gt=0, le=1),
+        guard_m=ctl.number("guard_m", 35.0, ge=0),
     )
     scenario = Scenario(
         name=scn.string("name", "default"),
         seed=scn.integer("seed", 1, ge=0),
         mode=scn.string("mode", "fast", choices=MODES),
         speedup=scn.number("speedup", 5.0, gt=0),
-        time_limit_s=scn.number("time_limit_s", 1500.0, gt=0),
+        time_limit_s=scn.number("time_limit_s", 900.0, gt=0),
         origin=LocalFrame(
             origin.number("lat_deg", ge=-90, le=90),
             origin.number("lon_deg", ge=-180, le=180),
@@ -426,7 +428,7 @@ _UNITS_KEYS = (
 )  # fmt: skip
 _CONTROLLER_KEYS = (
     "output", "rate_hz", "mass_kg", "ref_speed_max_m_s", "d_0_m", "d_c_m", "peer_age_limit_s",
-    "own_stale_s", "failsafe_s", "freeze_alt_m", "switch_quorum",
+    "own_stale_s", "failsafe_s", "freeze_alt_m", "switch_quorum", "guard_m",
 )  # fmt: skip
 
 

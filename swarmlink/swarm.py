@@ -13,7 +13,8 @@ whom, and the hub relays positions over exactly those links. The link budget of 
 (−39 dBm at 10 cm, −95 dBm sensitivity: ~60 m in free space) cannot span a swarm released a
 kilometre out, so the swarm's channel adds 34 dB: a CC2591-class range extender (+22 dB PA,
 +6 dB LNA) and 3 dBi antennas at both ends (R_0 = −5 dBm), about 3 km of free-space range at full
-power. Scenario ``radio.medium`` keys override any :class:`firmware_sim.medium.ChannelParams` field.
+power; the CIR threshold is taken before despreading (``SWARM_GAMMA_T``). Scenario ``radio.medium``
+keys override any :class:`firmware_sim.medium.ChannelParams` field.
 """
 
 from __future__ import annotations
@@ -47,13 +48,16 @@ from .mavlink.codec import DatagramParser
 from .scenario import Scenario
 
 SWARM_R0_DBM = -5.0  # R_0 at 10 cm with the range extender and antennas (module doc), dBm
+# CIR threshold before despreading: the CC2420 spreads 4 bits over 32 chips (9 dB processing gain),
+# so 0.01 on air is about the thesis' γ_t = 0.1 after despreading
+SWARM_GAMMA_T = 0.01
 RADIO_PERIOD_S = 1.0  # one position-size broadcast per unit per second on the radio mesh
 MESH_LAWS = ("all_to_all", "fixed")  # the swarm network is a mesh of peers (§5.1)
 _TOUCHDOWN = re.compile(r"touchdown (-?\d+\.\d+),(-?\d+\.\d+)")
 
 
 def channel_params(scn: Scenario) -> ChannelParams:
-    base = ChannelParams(r0_dbm=SWARM_R0_DBM)
+    base = ChannelParams(r0_dbm=SWARM_R0_DBM, gamma_t=SWARM_GAMMA_T)
     names = {f.name for f in dataclasses.fields(ChannelParams)}
     bad = sorted(set(scn.radio.medium) - names)
     if bad:
@@ -74,12 +78,20 @@ def check_radio(scn: Scenario) -> None:
         )
 
 
+def guarded_areas(scn: Scenario, areas: list[Area]) -> tuple[Area, ...]:
+    """The areas the agents steer reference points into: each inset by ``controller.guard_m``, so a
+    glider circling its reference lands inside the real area. The weights and the stage-1 circle stay
+    the area's own: the switch is judged on the gliders' reported positions, which circle."""
+    g = scn.controller.guard_m
+    return tuple(Area(a.contour.inset(g), a.params, a.circle) for a in areas)
+
+
 def agent_config(scn: Scenario, unit: int, areas: list[Area]) -> AgentConfig:
     c = scn.controller
     return AgentConfig(
         unit=unit,
         frame=scn.origin,
-        areas=tuple(areas),
+        areas=guarded_areas(scn, areas),
         assignment=tuple(int(a) for a in scn.assignment()),
         obstacles=tuple(scn.obstacle_contours()),
         output=c.output,

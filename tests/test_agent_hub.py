@@ -92,6 +92,22 @@ def test_peers_come_only_through_the_swarm_and_age_out(agent: Agent):
     assert agent.tick(3.5).record.peers_known == 1  # unit 3 unheard for 3.5 s > 3 s
 
 
+def test_a_peer_counts_with_its_reference_point_when_its_agent_is_heard(agent: Agent):
+    other = Agent(agent_config(SCN, 1, SCN.formation_areas()))
+    other.on_vehicle(position(2, -800, 60), 0.0)
+    swarm = other.tick(0.1).to_swarm  # its heartbeat and its reference point
+    kinds = {m.get_type() for m in parse(swarm)}
+    assert {"HEARTBEAT", "POSITION_TARGET_GLOBAL_INT"} <= kinds
+    agent.on_vehicle(position(1, -800, 0), 0.0)
+    agent.on_swarm(position(2, -700, 300), 0.0)  # where unit 1's glider is, circling
+    for data in swarm:
+        agent.on_swarm(data, 0.1)
+    seen = agent._visible(0.2)
+    assert list(seen) == [1] and seen[1] is agent.peer_refs[1]
+    z = agent._local([seen[1]])[0]
+    assert abs(z - (-800 + 60j)) < 1.0  # the reference (its release point), not the glider
+
+
 def test_garbage_from_the_network_is_counted_never_raised(agent: Agent):
     rng = random.Random(5)
     for _ in range(2000):

@@ -155,3 +155,12 @@ def test_stage1_circle_moves_to_the_pole_when_the_centroid_is_near_the_edge():
     centre, radius = c.stage1_circle
     assert c.winding_number(np.array([centre]))[0] == 1
     assert radius == pytest.approx(10.0, rel=0.05)  # half the ring's 20 m width
+
+
+def test_inset_shrinks_every_side_by_the_margin(circle):
+    inner = circle.inset(20.0)
+    assert inner.r_c == pytest.approx(R - 20.0, rel=1e-3)
+    assert abs(inner.centroid - circle.centroid) < 1e-3 * R
+    assert circle.inset(0.0) is circle
+    with pytest.raises(ContourError, match="nothing"):
+        circle.inset(2 * R)

@@ -129,7 +129,7 @@ BAD = [
                  "expected > own_stale_s (2), got 2", id="failsafe-le-stale"),
     # freezing above the release altitude
     pytest.param(BASE + "[controller]\nfreeze_alt_m = 400\n", "controller.freeze_alt_m",
-                 "below the release altitude units.alt_m (300)", id="freeze-above-release"),
+                 "below the release altitude units.alt_m (200)", id="freeze-above-release"),
     # a GeoJSON file that does not exist
     pytest.param(ORIGIN + '[[areas]]\nunits = 3\ngeojson = "nowhere.geojson"\n',
                  "areas[0].geojson", "file not found: ", id="geojson-missing"),
@@ -204,7 +204,7 @@ def test_unreadable_file_is_named(tmp_path):
 def test_default_is_the_documented_scenario():
     scn = scenario.default()
     assert scn.source == "<default>" and (scn.name, scn.seed, scn.mode) == ("default", 1, "fast")
-    assert (scn.speedup, scn.time_limit_s) == (5.0, 1500.0)
+    assert (scn.speedup, scn.time_limit_s) == (5.0, 900.0)
     assert scn.origin == LocalFrame(-37.80, 144.96, 30.0)
     assert scn.n_units == 12 and len(scn.areas) == 1 and scn.areas[0].weights is None
     shape = scn.areas[0].shape
@@ -213,7 +213,7 @@ def test_default_is_the_documented_scenario():
     )  # fmt: skip
     u = scn.units
     assert (u.release, u.release_center_m, u.release_spacing_m) == ("line", (-800.0, 0.0), 60.0)
-    assert (u.release_heading_deg, u.alt_m, u.airspeed_m_s) == (90.0, 300.0, 10.0)
+    assert (u.release_heading_deg, u.alt_m, u.airspeed_m_s) == (90.0, 200.0, 12.0)
     assert scn.controller.ref_speed_max_m_s == pytest.approx(0.8 * u.airspeed_m_s)
     ok, summary = scenario.check(None)
     assert ok, summary
