@@ -29,6 +29,7 @@ where it is).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import can
@@ -446,6 +447,27 @@ def _quaternion(roll: float, pitch: float) -> list[float]:
     return [cr * cp, sr * cp, cr * sp, -sr * sp]
 
 
+class VehicleTime:
+    """An agent process's clock: its vehicle's ``time_boot_ms``, run on at wall × speedup between
+    position reports (so a silent vehicle ages), never backwards. Every agent of a run thus shares
+    the sim time the orchestrator steps the vehicles on."""
+
+    def __init__(self, agent: Agent, speedup: float):
+        self._agent, self._speedup, self._wall = agent, speedup, time.monotonic
+        self._seen: tuple[int, float] | None = None
+        self._last = 0.0
+
+    def __call__(self) -> float:
+        own = self._agent.own
+        if own is None:
+            return 0.0
+        if self._seen is None or self._seen[0] != own.time_boot_ms:
+            self._seen = (own.time_boot_ms, self._wall())
+        now = self._seen[0] / 1000.0 + (self._wall() - self._seen[1]) * self._speedup
+        self._last = max(self._last, now)
+        return self._last
+
+
 TRACK_FIELDS = (
     "t_s",
     "x",
@@ -513,7 +535,7 @@ def main(argv: list[str] | None = None) -> int:
     from .can.bus import open_bus
     from .errors import SwarmlinkError
     from .mavlink.transport import UdpTransport
-    from .procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
+    from .procutil import add_scenario_args, scenario_from, stop_flag
     from .swarm import agent_config
 
     def hostport(text: str) -> tuple[str, int]:
@@ -545,7 +567,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarmlink-agent: {err}", file=sys.stderr)
         return 2
     should_stop = stop_flag()
-    clock = sim_clock(scn.speedup)
+    clock = VehicleTime(agent, scn.speedup)
     sel = selectors.DefaultSelector()
     sel.register(veh.fileno(), selectors.EVENT_READ, "vehicle")
     sel.register(swarm_udp.fileno(), selectors.EVENT_READ, "swarm")
@@ -565,10 +587,11 @@ def main(argv: list[str] | None = None) -> int:
                 while (got := t.recv(timeout_s=0)) is not None:
                     (agent.on_vehicle if key.data == "vehicle" else agent.on_swarm)(got[0], clock())
             now = clock()
-            if now >= next_hello:  # keeps us a known peer of the vehicle
+            wall = time.monotonic()
+            if wall >= next_hello:  # keeps us a known peer of the vehicle
                 veh.send(agent._heartbeat(), args.vehicle)
-                next_hello = now + 1.0
-            if now < next_tick:
+                next_hello = wall + 1.0 / scn.speedup
+            if agent.own is None or now < next_tick:
                 continue
             next_tick = max(next_tick + dt, now)
             out = agent.tick(now)

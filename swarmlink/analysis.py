@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from .contour import Contour
 from .errors import ParameterError
-from .formation import FormationParams
+from .formation import Area, FormationParams
 
 G_M_S2 = 9.81  # gravitational acceleration, m/s² (the thesis' 2 g = 19 m/s² rounds this)
 
@@ -177,6 +177,28 @@ def convergence_time(
     centre = OverdampedMode(_pos("m", m), _pos("k_F", k_F), a3, max(eps0_m, eps_d_m))
     spread = OverdampedMode(m, k_F, a4, max(upsilon0_m, r_c_m))
     return ConvergenceBound(centre, spread, eps_d_m, _pos("r_c_m", r_c_m))
+
+
+def convergence_from_release(
+    z0: npt.ArrayLike, area: Area, eps_d_m: float = 1.0, margin: float = 1.01
+) -> ConvergenceBound:
+    """:func:`convergence_time` for units released at ``z0`` towards ``area``: δ from the X swarm at
+    release (δ + Δ = the smallest starting spacing, Δ/δ ``margin`` × its minimum, Def 4.3.1),
+    ε(0) = |z_cm − centre|, υ(0) = the largest |z_i − z_cm|, r_c the area's stage-1 circle."""
+    zz = np.asarray(z0, dtype=np.complex128).ravel()
+    if zz.size < 2:
+        raise ParameterError("convergence_from_release: need at least 2 units")
+    centre, r = area.circle
+    d = np.abs(zz[:, None] - zz[None, :])
+    np.fill_diagonal(d, np.inf)
+    delta = float(d.min()) / (1 + margin * x_swarm_ratio(zz.size))
+    zcm = zz.mean()
+    p = area.params
+    return convergence_time(
+        m=p.m, k_F=p.k_F, k_A1=p.k_A1, length=area.contour.length, k_M=p.k_M, n_units=zz.size,
+        delta=delta, eps0_m=abs(zcm - centre), upsilon0_m=float(np.max(np.abs(zz - zcm))), r_c_m=r,
+        eps_d_m=eps_d_m,
+    )  # fmt: skip
 
 
 def lemma_4_3_4_check(mode: OverdampedMode, phi_d: float) -> dict[str, float]:

@@ -65,26 +65,24 @@ def contour_kernel(
     zc = contour.centroid
     zi = z - zc
     zk = contour.z - zc
-    P = np.c_[zi.real, zi.imag]
-    Q = np.c_[zk.real, zk.imag]
-    a = np.einsum("ij,ij->i", P, P)
-    b = np.einsum("ij,ij->i", Q, Q) + eps * eps
+    # |p − q|² + ε² = [x, y, 1, |p|²] · [−2x_k, −2y_k, |q|² + ε², 1]: one matrix product per chunk
+    P = np.c_[zi.real, zi.imag, np.ones(zi.size), zi.real**2 + zi.imag**2]
+    Q = np.c_[-2 * zk.real, -2 * zk.imag, zk.real**2 + zk.imag**2 + eps * eps, np.ones(zk.size)]
+    # Σ_k f_ik [x_k, y_k, 1] in one product too: F_i = z_i Σ f_ik − Σ f_ik z_k
+    back = np.c_[zk.real, zk.imag, np.ones(zk.size)]
     w = contour.weights
     out = np.empty(z.shape, dtype=np.complex128)
     step = max(1, _CHUNK_ELEMS // max(1, zk.size))
     for s in range(0, z.size, step):
         r2 = P[s : s + step] @ Q.T
-        r2 *= -2.0
-        r2 += a[s : s + step, None]
-        r2 += b[None, :]
         if power == 3:
             f = np.sqrt(r2)
             f *= r2
         else:
             f = r2 * r2
         np.divide(w[None, :], f, out=f)
-        fq = f @ Q
-        out[s : s + step] = zi[s : s + step] * f.sum(axis=1) - (fq[:, 0] + 1j * fq[:, 1])
+        sums = f @ back
+        out[s : s + step] = zi[s : s + step] * sums[:, 2] - (sums[:, 0] + 1j * sums[:, 1])
     return out
 
 
@@ -190,7 +188,8 @@ def inter_member(
     if known is None and np.isfinite(d_c) and n >= KDTREE_MIN_N:
         return _inter_member_kdtree(z, k_m, d_0, d_c, gap_min_m)
     if known is None:
-        d = z[:, None] - z[None, :]
+        dx = z.real[:, None] - z.real[None, :]
+        dy = z.imag[:, None] - z.imag[None, :]
         mask = ~np.eye(n, dtype=bool)
     else:
         known = np.asarray(known, dtype=np.complex128)
@@ -203,13 +202,17 @@ def inter_member(
             i, j = np.argwhere(bad)[0]
             raise ParameterError(f"known[{i}, {j}] is not finite; a peer position must be finite")
         d = np.where(mask, z[:, None] - np.where(mask, known, 0), 0)
-    r = np.abs(d)
+        dx, dy = d.real.copy(), d.imag.copy()
+    r = dx * dx
+    r += dy * dy
+    np.sqrt(r, out=r)
     if np.isfinite(d_c):
         mask &= r < d_c
     coincident = mask & (r == 0)
     if coincident.any():  # i < j: +x for the lower index, −x for the higher
         lower = np.triu(np.ones((n, n), bool), 1)
-        d = np.where(coincident, np.where(lower, 1.0, -1.0), d)
+        dx = np.where(coincident, np.where(lower, 1.0, -1.0), dx)
+        dy = np.where(coincident, 0.0, dy)
         r = np.where(coincident, 1.0, r)
     r[~mask] = np.inf  # drops self and unheard/out-of-range pairs: g = 1/(r·gap²) → 0
     gap = r - d_0
@@ -217,9 +220,7 @@ def inter_member(
     gap *= gap
     gap *= r
     g = np.divide(k_m, gap)
-    fx = np.einsum("ij,ij->i", g, d.real)
-    fy = np.einsum("ij,ij->i", g, d.imag)
-    return fx + 1j * fy
+    return np.einsum("ij,ij->i", g, dx) + 1j * np.einsum("ij,ij->i", g, dy)
 
 
 def _inter_member_kdtree(

@@ -49,26 +49,11 @@ def release_altitude_bound_m(scn: Scenario) -> float:
         zz = z0[assignment == a]
         if zz.size < 2 or not area.params.two_stage:
             continue
-        centre, r = area.circle
-        d = np.abs(zz[:, None] - zz[None, :])
-        np.fill_diagonal(d, np.inf)
-        delta = d.min() / (1 + 1.01 * analysis.x_swarm_ratio(zz.size))
-        p = area.params
         try:
-            b = analysis.convergence_time(
-                m=p.m,
-                k_F=p.k_F,
-                k_A1=p.k_A1,
-                length=area.contour.length,
-                k_M=p.k_M,
-                n_units=zz.size,
-                delta=delta,
-                eps0_m=abs(zz.mean() - centre),
-                upsilon0_m=float(np.max(np.abs(zz - zz.mean()))),
-                r_c_m=r,
-            )
+            b = analysis.convergence_from_release(zz, area)
         except ValueError:
             return math.nan  # the X-swarm hypothesis fails for this release: no bound
+        centre, r = area.circle
         t_m = max(
             b.corrected_s, float(np.max(np.abs(zz - centre)) - r) / scn.controller.ref_speed_max_m_s
         )
@@ -179,12 +164,13 @@ def outcome(
 
 
 def _stage_switch(rec: Recorder, scn: Scenario) -> tuple[float, float]:
-    """First time any unit's controller ran stage 2, and the mean altitude of the units then."""
-    first = [(r.t_s, k) for k, r in rec.tracks if r.stage >= 2]
+    """First time any unit's controller ran stage 2 (not the freeze), and the mean altitude then."""
+    first = [(r.t_s, k) for k, r in rec.tracks if r.stage == 2]
     if not first:
         return math.nan, math.nan
     t = min(first)[0]
-    alts = [r.alt_m for _, r in rec.tracks if abs(r.t_s - t) < 1e-9]
+    half_tick = 0.5 / scn.controller.rate_hz  # sitl-mode agents tick at their own instants
+    alts = [r.alt_m for _, r in rec.tracks if -1e-9 <= r.t_s - t < half_tick]
     return t, float(np.mean(alts)) if alts else math.nan
 
 
@@ -248,30 +234,16 @@ def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) ->
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    from .reproduce.plots import draw_contour
+    from .reproduce.plots import draw_areas
 
     fig = Figure(figsize=(8, 7), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
-    for k, c in enumerate(scn.contours()):
-        draw_contour(ax, c, "deployment area" if k == 0 else None, color="tab:green", lw=2)
-    for k, o in enumerate(scn.obstacle_contours()):
-        draw_contour(ax, o, "obstacle" if k == 0 else None, color="tab:gray", lw=1.5)
-    for a, area in enumerate(scn.formation_areas()):
-        centre, r = area.circle
-        t = np.linspace(0, 2 * np.pi, 200)
-        ring = centre + r * np.exp(1j * t)
-        ax.plot(
-            ring.real,
-            ring.imag,
-            ":",
-            color="tab:green",
-            lw=1,
-            label="stage-1 circle" if a == 0 else None,
-        )
+    draw_areas(
+        ax, scn.contours(), scn.obstacle_contours(), [a.circle for a in scn.formation_areas()]
+    )
     by_unit: dict[int, list] = {}
     for k, r in rec.tracks:
         by_unit.setdefault(k, []).append(r)
-    switch_t = result["metrics"]["stage_switch_t_s"]
     for k, recs in sorted(by_unit.items()):
         z = np.array([r.z for r in recs])
         ax.plot(
@@ -292,17 +264,16 @@ def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) ->
             alpha=0.8,
             label="reference points" if k == 0 else None,
         )
-        if switch_t is not None:
-            at = [r for r in recs if abs(r.t_s - switch_t) < 1e-6]
-            if at:
-                ax.plot(
-                    at[0].z.real,
-                    at[0].z.imag,
-                    "o",
-                    color="tab:red",
-                    ms=4,
-                    label="stage switch" if k == 0 else None,
-                )
+        at = [r for r in recs if r.stage == 2][:1]  # where this unit's controller entered stage 2
+        if at:
+            ax.plot(
+                at[0].z.real,
+                at[0].z.imag,
+                "o",
+                color="tab:red",
+                ms=4,
+                label="stage switch" if k == 0 else None,
+            )
     z0 = scn.release_positions()
     ax.plot(z0.real, z0.imag, "x", color="tab:blue", ms=7, label="release")
     td = [

@@ -23,15 +23,20 @@ from typing import IO, Any
 
 import numpy as np
 
+from sitl.fdm import InitialState
+from sitl.vehicle import MAV_CMD_SIM_STEP
+
 from .agent import read_track
 from .can.bus import open_bus, remote_spec
 from .errors import SwarmlinkError
+from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
 from .procutil import scenario_argv
 from .scenario import Scenario
 from .swarm import Recorder, check_radio, release_states
 
 STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
+STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
 STOP_S = 10.0
 
 
@@ -120,6 +125,24 @@ def _py(*args: str) -> list[str]:
     return [sys.executable, "-m", *args]
 
 
+def _sitl_argv(k: int, st: InitialState, out: str, aircraft: str) -> list[str]:
+    """``swarmlink-sitl`` for unit k, lock-stepped: it waits for our SIM_STEP before it flies, so
+    every unit is released at the same sim instant however long the processes took to start."""
+    flags = {
+        "--instance": k,
+        "--port": 0,
+        "--out": out,
+        "--lat": st.lat_deg,
+        "--lon": st.lon_deg,
+        "--alt-m": st.alt_m,
+        "--terrain-alt-m": st.terrain_alt_m,
+        "--heading-deg": st.heading_deg,
+        "--airspeed-m-s": st.airspeed_m_s,
+        "--aircraft": aircraft,
+    }
+    return _py("sitl", "--lockstep", *(x for kv in flags.items() for x in (kv[0], str(kv[1]))))
+
+
 def run_sitl(
     scn: Scenario,
     out_dir: Path,
@@ -127,7 +150,12 @@ def run_sitl(
     kill_sitl_at: dict[int, float] | None = None,
 ) -> dict[str, Any]:
     """Run ``scn`` as real processes. ``kill_sitl_at`` {unit: sim s} kills those SITLs mid-run
-    (fault injection for tests and drills)."""
+    (fault injection for tests and drills).
+
+    The clock: this process steps every SITL to (wall since release) × speedup with MAVLink
+    SIM_STEP at ``STEP_HZ``; each agent runs on its own vehicle's time (``time_boot_ms``), so the
+    whole swarm shares one sim time and a slow start delays nobody's release.
+    """
     from tqdm import tqdm
 
     from .orchestrator import outcome, write_outputs
@@ -137,7 +165,8 @@ def run_sitl(
     (out_dir / "logs").mkdir(exist_ok=True)
     sup = Supervisor(out_dir)
     rec = Recorder(out_dir, scn)
-    listener = UdpTransport()  # the SITLs' --out streams
+    listener = UdpTransport()  # the SITLs' streams (--out), and where our SIM_STEPs come from
+    step_enc = Encoder(255, 190)  # the orchestrator speaks as a ground station (MAVProxy's ids)
     s_argv = scenario_argv(scn)
     kill_sitl_at = dict(kill_sitl_at or {})
     sitl_port: dict[int, int] = {}
@@ -146,8 +175,13 @@ def run_sitl(
     dead_units: set[int] = set()
     bar = tqdm(total=round(scn.time_limit_s), unit="sim s", disable=not progress, file=sys.stderr)
     try:
-        bus_child = sup.start("canbus", _py("firmware_sim", "bus", "--port", "0"))
-        spec = remote_spec(int(bus_child.first_line.split()[-1]))
+        spec = remote_spec(
+            int(
+                sup.start("canbus", _py("firmware_sim", "bus", "--port", "0")).first_line.split()[
+                    -1
+                ]
+            )
+        )
         sup.start("radiohost", _py("swarmlink.radiohost", *s_argv, "--bus", spec))
         hub = sup.start(
             "hub",
@@ -165,59 +199,34 @@ def run_sitl(
         hub_port = int(hub.first_line.rsplit(":", 1)[-1])
         out = f"udp:127.0.0.1:{listener.local_address[1]}"
         for k, st in enumerate(release_states(scn)):
-            c = sup.start(
-                f"sitl-{k + 1}",
-                _py(
-                    "sitl",
-                    "--instance",
-                    str(k),
-                    "--port",
-                    "0",
-                    "--speedup",
-                    repr(scn.speedup),
-                    "--out",
-                    out,
-                    "--lat",
-                    repr(st.lat_deg),
-                    "--lon",
-                    repr(st.lon_deg),
-                    "--alt-m",
-                    repr(st.alt_m),
-                    "--terrain-alt-m",
-                    repr(st.terrain_alt_m),
-                    "--heading-deg",
-                    repr(st.heading_deg),
-                    "--airspeed-m-s",
-                    repr(st.airspeed_m_s),
-                    "--aircraft",
-                    scn.units.aircraft,
-                ),
-            )
+            c = sup.start(f"sitl-{k + 1}", _sitl_argv(k, st, out, scn.units.aircraft))
             sitl_port[k] = int(c.first_line.rsplit(":", 1)[-1])
         for k in range(scn.n_units):
-            sup.start(
-                f"agent-{k + 1}",
-                _py(
-                    "swarmlink.agent",
-                    *s_argv,
-                    "--unit",
-                    str(k),
-                    "--vehicle",
-                    f"127.0.0.1:{sitl_port[k]}",
-                    "--hub",
-                    f"127.0.0.1:{hub_port}",
-                    "--bus",
-                    spec,
-                    "--tracks",
-                    str(out_dir / f"agent-{k + 1}.csv"),
-                ),
-            )
+            tracks = str(out_dir / f"agent-{k + 1}.csv")
+            sup.start(f"agent-{k + 1}", _py(
+                "swarmlink.agent", *s_argv, "--unit", str(k), "--vehicle", f"127.0.0.1:{sitl_port[k]}",
+                "--hub", f"127.0.0.1:{hub_port}", "--bus", spec, "--tracks", tracks,
+            ))  # fmt: skip
         bus = open_bus(spec)
         unit_of_port = {p: k for k, p in sitl_port.items()}
         t0 = time.monotonic()
+        next_step = t0
         while True:
-            t_sim = (time.monotonic() - t0) * scn.speedup
-            got = listener.recv(timeout_s=0.02)
+            now = time.monotonic()
+            t_sim = (now - t0) * scn.speedup
+            if now >= next_step:
+                for k, port in sitl_port.items():
+                    if k not in dead_units:
+                        listener.send(
+                            step_enc.pack(
+                                mavlink.MAVLink_command_long_message(
+                                    k + 1, 1, MAV_CMD_SIM_STEP, 0, t_sim, 0, 0, 0, 0, 0, 0
+                                )
+                            ),
+                            ("127.0.0.1", port),
+                        )
+                next_step = now + 1.0 / STEP_HZ
+            got = listener.recv(timeout_s=0.01)
             while got is not None:
                 data, addr = got
                 unit = unit_of_port.get(addr[1]) if isinstance(addr, tuple) else None
@@ -241,8 +250,9 @@ def run_sitl(
             bar.n = min(round(t_sim), bar.total)
             bar.set_postfix_str(f"landed {landed}/{scn.n_units}", refresh=False)
             bar.update(0)
-            done = all(w.touchdown is not None or k in dead_units for k, w in enumerate(rec.watch))
-            if done or t_sim >= scn.time_limit_s:
+            if all(w.touchdown is not None or k in dead_units for k, w in enumerate(rec.watch)):
+                break
+            if t_sim >= scn.time_limit_s:
                 break
     finally:
         bar.close()
@@ -261,7 +271,10 @@ def run_sitl(
     result = outcome(scn, rec, counters[0], counters[1], t_sim, lost)
     result["events"] = sup.events
     rtf = [w.real_time_factor for w in rec.watch if np.isfinite(w.real_time_factor)]
-    result["sitl"] = {"speedup": scn.speedup, "real_time_factor": float(np.median(rtf)) if rtf else None}
+    result["sitl"] = {
+        "speedup": scn.speedup,
+        "real_time_factor": float(np.median(rtf)) if rtf else None,
+    }
     write_outputs(scn, rec, result, out_dir)
     return result
 

@@ -344,7 +344,7 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         release_center_m=units_t.pair("release_center_m", (-800.0, 0.0)),
         release_spacing_m=units_t.number("release_spacing_m", 60.0, gt=0),
         release_heading_deg=units_t.number("release_heading_deg", 90.0),
-        alt_m=units_t.number("alt_m", 200.0, gt=0),
+        alt_m=units_t.number("alt_m", 260.0, gt=0),
         aircraft=units_t.string("aircraft", "minisgs"),
         airspeed_m_s=units_t.number("airspeed_m_s", 12.0, gt=0),
     )

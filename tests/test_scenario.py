@@ -129,7 +129,7 @@ BAD = [
                  "expected > own_stale_s (2), got 2", id="failsafe-le-stale"),
     # freezing above the release altitude
     pytest.param(BASE + "[controller]\nfreeze_alt_m = 400\n", "controller.freeze_alt_m",
-                 "below the release altitude units.alt_m (200)", id="freeze-above-release"),
+                 "below the release altitude units.alt_m (260)", id="freeze-above-release"),
     # a GeoJSON file that does not exist
     pytest.param(ORIGIN + '[[areas]]\nunits = 3\ngeojson = "nowhere.geojson"\n',
                  "areas[0].geojson", "file not found: ", id="geojson-missing"),
@@ -213,7 +213,7 @@ def test_default_is_the_documented_scenario():
     )  # fmt: skip
     u = scn.units
     assert (u.release, u.release_center_m, u.release_spacing_m) == ("line", (-800.0, 0.0), 60.0)
-    assert (u.release_heading_deg, u.alt_m, u.airspeed_m_s) == (90.0, 200.0, 12.0)
+    assert (u.release_heading_deg, u.alt_m, u.airspeed_m_s) == (90.0, 260.0, 12.0)
     assert scn.controller.ref_speed_max_m_s == pytest.approx(0.8 * u.airspeed_m_s)
     ok, summary = scenario.check(None)
     assert ok, summary
@@ -243,7 +243,7 @@ def test_omitted_tables_take_the_default_files_values(tmp_path):
         assert bare[table] == full[table], table
     # freeze_alt_m is optional: absent means no freeze stage; the default file sets 30 m
     assert bare["controller"].pop("freeze_alt_m") is None
-    assert full["controller"].pop("freeze_alt_m") == 30.0
+    assert full["controller"].pop("freeze_alt_m") == 15.0
     assert bare["controller"] == full["controller"]
     assert bare["areas"][0]["name"] == "area0" and bare["areas"][0]["weights"] == "auto"
 

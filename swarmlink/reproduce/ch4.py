@@ -91,28 +91,8 @@ def single_target(realistic: bool) -> RefSimConfig:
 
 def bound_for(cfg: RefSimConfig, area: int = 0) -> analysis.ConvergenceBound:
     """Lemma 4.3.4 / Prop 4.3.5 inputs read off the scenario's start (module doc for δ and ε_d)."""
-    members = np.flatnonzero(np.asarray(cfg.assignment) == area)
-    z0 = cfg.z0[members]
-    a = cfg.areas[area]
-    centre, r = a.circle
-    d = np.abs(z0[:, None] - z0[None, :])
-    np.fill_diagonal(d, np.inf)
-    delta = d.min() / (1 + 1.01 * analysis.x_swarm_ratio(z0.size))
-    zcm = z0.mean()
-    p = a.params
-    return analysis.convergence_time(
-        m=p.m,
-        k_F=p.k_F,
-        k_A1=p.k_A1,
-        length=a.contour.length,
-        k_M=p.k_M,
-        n_units=z0.size,
-        delta=delta,
-        eps0_m=abs(zcm - centre),
-        upsilon0_m=float(np.max(np.abs(z0 - zcm))),
-        r_c_m=r,
-        eps_d_m=EPS_D_M,
-    )
+    z0 = cfg.z0[np.flatnonzero(np.asarray(cfg.assignment) == area)]
+    return analysis.convergence_from_release(z0, cfg.areas[area], EPS_D_M)
 
 
 def _alt(t_s: float) -> float:
@@ -430,7 +410,7 @@ K_O = 1e6
 
 
 def obstacle_case(case: str) -> tuple[RefSimConfig, tuple[Contour, ...], Contour]:
-    """§4.4.3 (Tables 4.1–4.2). (a) a convoy line behind two obstacles; (b) units scattered about the
+    """§4.4.3 (Tables 4.1–4.2). (a) a convoy line of 12 behind two obstacles; (b) 16 units scattered about the
     area, two obstacles outside and one inside it. Positions of the obstacles are ours."""
     if case == "a":
         target = Contour.appendix_i(5, 1, 0.5, 80)
@@ -438,7 +418,7 @@ def obstacle_case(case: str) -> tuple[RefSimConfig, tuple[Contour, ...], Contour
             Contour.appendix_i(3, 1, 0.0, 30, center=-350 - 700j),
             Contour.appendix_i(4, 1, 0.0, 70, center=300 - 750j),
         )
-        z0 = np.linspace(-1200, 1200, 16) - 1400j
+        z0 = np.linspace(-1200, 1200, 12) - 1400j
         k_M = 7e5
     else:
         target = Contour.appendix_i(5, 1, 0.5, 50)

@@ -27,6 +27,30 @@ def draw_contour(ax: Axes, contour: Contour, label: str | None, **kw: object) ->
     ax.plot(xy[:, 0], xy[:, 1], label=label, **kw)  # type: ignore[arg-type]
 
 
+def draw_areas(
+    ax: Axes,
+    contours: Sequence[Contour],
+    obstacles: Sequence[Contour] = (),
+    circles: Sequence[tuple[complex, float]] = (),
+) -> None:
+    """Deployment areas (green), obstacles (grey, filled) and stage-1 circles (dotted)."""
+    for k, c in enumerate(contours):
+        draw_contour(ax, c, "deployment area" if k == 0 else None, color="tab:green", lw=2)
+    for k, o in enumerate(obstacles):
+        draw_contour(ax, o, "obstacle" if k == 0 else None, color="tab:gray", lw=1.5)
+        ax.fill(o.z.real, o.z.imag, color="0.85", zorder=0)
+    for k, (centre, radius) in enumerate(circles):
+        ring = centre + radius * np.exp(1j * np.linspace(0, 2 * np.pi, 200))
+        ax.plot(
+            ring.real,
+            ring.imag,
+            ":",
+            color="tab:green",
+            lw=1,
+            label="stage-1 circle" if k == 0 else None,
+        )
+
+
 def draw_paths(
     ax: Axes,
     res: RefSimResult,
@@ -37,22 +61,7 @@ def draw_paths(
     circles: Sequence[tuple[complex, float]] = (),
 ) -> None:
     """Area(s), obstacles, paths, release (×), stage switch (red •) and deployed positions (black •)."""
-    for k, c in enumerate(contours):
-        draw_contour(ax, c, "deployment area" if k == 0 else None, color="tab:green", lw=2)
-    for k, o in enumerate(obstacles):
-        draw_contour(ax, o, "obstacle" if k == 0 else None, color="tab:gray", lw=1.5)
-        ax.fill(o.z.real, o.z.imag, color="0.85", zorder=0)
-    for k, (centre, radius) in enumerate(circles):
-        t = np.linspace(0, 2 * np.pi, 200)
-        ring = centre + radius * np.exp(1j * t)
-        ax.plot(
-            ring.real,
-            ring.imag,
-            ":",
-            color="tab:green",
-            lw=1,
-            label="stage-1 circle" if k == 0 else None,
-        )
+    draw_areas(ax, contours, obstacles, circles)
     z = res.z
     for j in range(z.shape[1]):
         ax.plot(z[:, j].real, z[:, j].imag, color="tab:blue", lw=0.6, alpha=0.6)
