@@ -49,12 +49,14 @@ def loop_forces(
     return out
 
 
-def best_of(fn, repeat: int = 5) -> float:
+def best_of(fn, repeat: int = 7, number: int = 10) -> float:
+    """Seconds per call: the best of ``repeat`` runs of ``number`` calls (timeit's rule)."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t0) / number)
     return min(times)
 
 
@@ -72,11 +74,9 @@ def main() -> None:
         )
 
     t_vec = best_of(vec)
-    t0 = time.perf_counter()
-    ref = loop_forces(
-        z, range(20), c, 0.004, 4000.0, 6e4
-    )  # 20 of the 200 units, each against everything
-    t_loop = (time.perf_counter() - t0) * 10
+    # 20 of the 200 units, each against everything, best of 3 (scaled by 10 to all 200)
+    t_loop = best_of(lambda: loop_forces(z, range(20), c, 0.004, 4000.0, 6e4), repeat=3, number=1) * 10
+    ref = loop_forces(z, range(20), c, 0.004, 4000.0, 6e4)
     same = np.allclose(ref, vec()[:20], rtol=1e-8, atol=1e-9 * np.abs(ref).max())
     print(
         f"N=200 K=1000: vectorised {t_vec * 1e3:.2f} ms, per-pair loop {t_loop:.2f} s "
@@ -100,7 +100,7 @@ def main() -> None:
     )
     form = Formation.single(big, params, zb.size)
     v = np.zeros(zb.size, complex)
-    t_step = best_of(lambda: form.control(zb, v), 3)
+    t_step = best_of(lambda: form.control(zb, v), repeat=3, number=1)
     print(
         f"N={zb.size} inside, K=1000, d_c=150 m: {1 / t_step:.1f} controller steps/s (target >= 10)"
     )
