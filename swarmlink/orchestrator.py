@@ -19,7 +19,7 @@ import numpy as np
 
 from . import analysis, metrics
 from .scenario import Scenario
-from .swarm import FastSwarm, Recorder
+from .swarm import FastSwarm, Recorder, lost_units
 
 
 def _versions() -> dict[str, str]:
@@ -361,7 +361,7 @@ def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, A
     finally:
         bar.close()
         rec.close()
-    lost = sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in swarm.dead)
+    lost = lost_units(rec, swarm.dead)
     result = outcome(scn, rec, swarm.hub.delivered, swarm.hub.dropped, duration, lost)
     write_outputs(scn, rec, result, out_dir)
     return result

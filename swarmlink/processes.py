@@ -33,7 +33,7 @@ from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
 from .procutil import scenario_argv
 from .scenario import Scenario
-from .swarm import Recorder, check_radio, release_states
+from .swarm import Recorder, check_radio, lost_units, release_states
 
 STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
 STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
@@ -267,7 +267,7 @@ def run_sitl(
             with open(path, newline="") as fh:
                 rec.tracks.extend((k, read_track(row)) for row in csv.DictReader(fh))
     counters = _hub_counters(out_dir / "hub.json", scn.n_units)
-    lost = sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in dead_units)
+    lost = lost_units(rec, dead_units)
     result = outcome(scn, rec, counters[0], counters[1], t_sim, lost)
     result["events"] = sup.events
     rtf = [w.real_time_factor for w in rec.watch if np.isfinite(w.real_time_factor)]

@@ -167,7 +167,6 @@ class UnitWatch:
     alt_m: float = math.nan
     touchdown: tuple[float, float] | None = None
     touchdown_t_s: float = math.nan
-    last_heard_s: float = -math.inf
     # (vehicle time_boot_ms, recorder stamp) of the first and the latest position: real-time factor
     first_boot: tuple[int, float] | None = None
     last_boot: tuple[int, float] | None = None
@@ -200,7 +199,6 @@ class Recorder:
         self.can_writer = open_writer(out_dir / "can.blf") if scn.outputs.can_log else None
         self.tracks: list[tuple[int, TickRecord]] = []
         self.energy_mJ = np.zeros(self.n)
-        self.can_frames = 0
 
     def vehicle(self, unit: int, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
         w = self.watch[unit]
@@ -209,7 +207,6 @@ class Recorder:
                 self.tlog.write(struct.pack(">Q", int((t_s if stamp_s is None else stamp_s) * 1e6)))
                 self.tlog.write(bytes(msg.get_msgbuf()))
             kind = msg.get_type()
-            w.last_heard_s = t_s
             if kind == "GLOBAL_POSITION_INT":
                 w.lat_deg, w.lon_deg, w.alt_m = (
                     msg.lat * 1e-7,
@@ -230,7 +227,6 @@ class Recorder:
             self.tlog.write(data)
 
     def can(self, msg: can.Message) -> None:
-        self.can_frames += 1
         if self.can_writer is not None:
             self.can_writer.on_message_received(msg)
         try:
@@ -320,4 +316,5 @@ class FastSwarm:
 
 
 def lost_units(rec: Recorder, dead: set[int]) -> list[int]:
+    """Units without a touchdown, or whose vehicle died (a dead SITL's last report is no landing)."""
     return sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in dead)

@@ -102,7 +102,7 @@ def test_range_limited_links_fail_and_the_swarm_still_lands_inside(tmp_path: Pat
 
 def test_a_lost_vehicle_is_recorded_and_the_others_land_inside(tmp_path: Path):
     from swarmlink.orchestrator import outcome
-    from swarmlink.swarm import FastSwarm, Recorder
+    from swarmlink.swarm import FastSwarm, Recorder, lost_units
 
     scn = small()
     rec = Recorder(tmp_path, scn)
@@ -112,7 +112,7 @@ def test_a_lost_vehicle_is_recorded_and_the_others_land_inside(tmp_path: Path):
     swarm.kill(2)
     duration = swarm.run()
     rec.close()
-    lost = sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in swarm.dead)
+    lost = lost_units(rec, swarm.dead)
     result = outcome(scn, rec, swarm.hub.delivered, swarm.hub.dropped, duration, lost)
     assert [u["lost"] for u in result["units"]] == [False, False, True, False, False]
     assert result["metrics"]["units_deployed"] == 4 and result["metrics"]["inside_fraction"] == 1.0
