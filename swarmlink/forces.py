@@ -188,10 +188,10 @@ def inter_member(
     n = z.size
     if known is None and np.isfinite(d_c) and n >= KDTREE_MIN_N:
         return _inter_member_kdtree(z, k_m, d_0, d_c, gap_min_m)
+    mask = None  # None: every pair but the diagonal counts
     if known is None:
         dx = z.real[:, None] - z.real[None, :]
         dy = z.imag[:, None] - z.imag[None, :]
-        mask = ~np.eye(n, dtype=bool)
     else:
         known = np.asarray(known, dtype=np.complex128)
         if known.shape != (n, n):
@@ -207,15 +207,18 @@ def inter_member(
     r = dx * dx
     r += dy * dy
     np.sqrt(r, out=r)
+    # pairs that do not count get r = ∞, so g = 1/(r·gap²) = 0: self, unheard, out of range
+    np.fill_diagonal(r, np.inf)
+    if mask is not None:
+        np.putmask(r, ~mask, np.inf)
     if np.isfinite(d_c):
-        mask &= r < d_c
-    coincident = mask & (r == 0)
+        np.putmask(r, r >= d_c, np.inf)
+    coincident = r == 0
     if coincident.any():  # i < j: +x for the lower index, −x for the higher
         lower = np.triu(np.ones((n, n), bool), 1)
         dx = np.where(coincident, np.where(lower, 1.0, -1.0), dx)
         dy = np.where(coincident, 0.0, dy)
         r = np.where(coincident, 1.0, r)
-    r[~mask] = np.inf  # drops self and unheard/out-of-range pairs: g = 1/(r·gap²) → 0
     gap = r - d_0
     np.maximum(gap, gap_min_m, out=gap)
     gap *= gap
