@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import analysis, metrics
+from .. import analysis, forces, metrics
 from ..contour import Contour
 from ..formation import Area, FormationParams
 from ..refsim import AddUnits, RefSimConfig, RefSimResult, RemoveUnits, ShapeChange, simulate
@@ -70,8 +70,6 @@ def fig3_3(out: Path) -> Result:
     one_end = one.z[-1, 0]
     fig, (a0, a1, a2, a3) = new_figure(4, 4.6, 4.4)
     x = one.z[:, 0].real + 600
-    from .. import forces
-
     zs = one.z[:, 0]
     n = shape.winding_number(zs)
     draw_series(
