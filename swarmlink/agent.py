@@ -51,6 +51,7 @@ BANK_MAX_DEG = 30.0  # attitude mode: commanded bank limit
 BANK_PER_RAD = 40.0  # attitude mode: degrees of bank per radian of course error
 LANDED_ALT_M = 0.5  # a unit this close to the ground has landed: not a formation member any more
 SWARM_PERIOD_S = 0.5  # own position to the swarm network at most this often (2 Hz)
+MAX_CATCHUP = 5  # a late tick moves the reference by at most this many controller periods
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,7 @@ class Agent:
         self._next_command_s = 0.0
         self._next_radio_s = 0.0
         self._next_ref_s = 0.0
+        self._last_step_s: float | None = None  # when the reference last moved (agent clock)
 
     @property
     def stage(self) -> int:
@@ -287,11 +289,12 @@ class Agent:
             kind = "none"  # landed, or the autopilot's own failsafe takes over
         elif age > cfg.own_stale_s:
             kind = "hold"
+            self._last_step_s = None  # the reference stops; it does not catch up afterwards
             if self.last_setpoint is not None:
                 out.to_vehicle.append(self.last_setpoint)
         else:
             stage_before = self.stage
-            self._step_reference(peer_z)
+            self._step_reference(peer_z, self._reference_dt(now_s))
             if self.stage != stage_before:
                 out.to_swarm.append(self._heartbeat())  # the switch spreads at once
             kind = cfg.output
@@ -316,7 +319,17 @@ class Agent:
                     break
         return out
 
-    def _step_reference(self, peer_z: dict[int, tuple[complex, float]]) -> None:
+    def _reference_dt(self, now_s: float) -> float:
+        """The sim time this reference step covers: the controller period, or the time since the
+        last step when the process ran late (up to ``MAX_CATCHUP`` periods), so a loaded machine
+        slows the controller's wall rate, not its reference point's dynamics."""
+        dt = self.cfg.dt_s
+        last, self._last_step_s = self._last_step_s, now_s
+        if last is None or abs(now_s - last - dt) < 1e-6:
+            return dt
+        return min(max(now_s - last, dt), MAX_CATCHUP * dt)
+
+    def _step_reference(self, peer_z: dict[int, tuple[complex, float]], dt: float) -> None:
         cfg, n, i = self.cfg, self.n_units, self.cfg.unit
         assert self.own is not None and self.z_ref is not None
         z = np.zeros(n, np.complex128)
@@ -340,13 +353,13 @@ class Agent:
         )[i]
         m = cfg.areas[cfg.assignment[i]].params.m
         _, vr = integrate(
-            np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, cfg.dt_s
+            np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, dt
         )
         v_new = complex(vr[0])
         if abs(v_new) > cfg.ref_speed_max_m_s:
             v_new *= cfg.ref_speed_max_m_s / abs(v_new)
         self.v_ref = v_new
-        self.z_ref = self.z_ref + v_new * cfg.dt_s  # integrate's position step, at the capped speed
+        self.z_ref = self.z_ref + v_new * dt  # integrate's position step, at the capped speed
 
     def _setpoint(self, own: Fix, own_z: complex) -> bytes:
         cfg = self.cfg

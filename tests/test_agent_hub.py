@@ -82,6 +82,24 @@ def test_stale_own_position_holds_then_stops(agent: Agent):
     assert not [m for m in parse(gone.to_vehicle) if m.get_type().startswith("SET_")]
 
 
+def test_a_late_tick_moves_the_reference_by_the_sim_time_it_covers():
+    """A loaded process ticks late: its reference must cover the elapsed sim time (up to the cap),
+    or sitl mode's dynamics would depend on the machine."""
+    on_time, late = (Agent(agent_config(SCN, 0, SCN.formation_areas())) for _ in range(2))
+    for ag in (on_time, late):
+        ag.on_vehicle(position(1, -800, 0), 0.0)
+        ag.tick(0.1)
+    start = on_time.z_ref
+    assert late.z_ref == start
+    on_time.tick(0.2)
+    late.tick(0.4)  # three periods late
+    step_on_time, step_late = abs(on_time.z_ref - start), abs(late.z_ref - start)
+    assert step_on_time > 0 and step_late > 2.5 * step_on_time
+    # the catch-up is capped (MAX_CATCHUP periods), and a hold does not catch up afterwards
+    assert late._reference_dt(10.0) == pytest.approx(5 * late.cfg.dt_s)
+    assert late._reference_dt(10.1) == late.cfg.dt_s
+
+
 def test_peers_come_only_through_the_swarm_and_age_out(agent: Agent):
     agent.on_vehicle(position(1, -800, 0), 0.0)
     agent.on_swarm(position(2, -800, 60), 0.0)
