@@ -63,6 +63,9 @@ def release_altitude_bound_m(scn: Scenario) -> float:
     return worst
 
 
+#: sitl mode kept up when at least this share of the controller ticks and radio packets due were made
+KEEP_UP_RATIO = 0.9
+
 #: minisgs sink rate by airspeed, measured with our SITL (README, Glider SITL): (m/s, m/s)
 MINISGS_SINK = (
     (5.2, 0.25),
@@ -334,6 +337,19 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
         f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
         f"  sim time {m['duration_s']} s; files: outcome.json tracks plot.png flight.tlog can.blf",
     ]
+    sitl = result.get("sitl")
+    if sitl:
+        ratios = [sitl.get("agent_tick_ratio"), sitl.get("radio_tx_ratio")]
+        lines.append(
+            f"  sitl: speedup {sitl['speedup']}, real-time factor {sitl['real_time_factor']}, "
+            f"agent ticks {ratios[0]}, radio packets {ratios[1]} of those due"
+        )
+        if any(r is not None and r < KEEP_UP_RATIO for r in ratios):
+            lines.append(
+                f"  WARNING: this machine did not keep up at speedup {sitl['speedup']} (ratios "
+                f"below {KEEP_UP_RATIO}); the outcome is not comparable with fast mode's: lower "
+                "--speedup"
+            )
     return "\n".join(lines)
 
 

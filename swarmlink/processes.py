@@ -33,7 +33,7 @@ from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
 from .procutil import scenario_argv
 from .scenario import Scenario
-from .swarm import Recorder, check_radio, lost_units, release_states
+from .swarm import RADIO_PERIOD_S, Recorder, check_radio, lost_units, release_states
 
 STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
 STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
@@ -274,9 +274,27 @@ def run_sitl(
     result["sitl"] = {
         "speedup": scn.speedup,
         "real_time_factor": float(np.median(rtf)) if rtf else None,
+        **keeping_up(rec, scn, t_sim),
     }
     write_outputs(scn, rec, result, out_dir)
     return result
+
+
+def keeping_up(rec: Recorder, scn: Scenario, duration_s: float) -> dict[str, float | None]:
+    """Did this machine keep up with the speedup? ``agent_tick_ratio``: controller ticks made ÷
+    ticks due over each unit's flight (the worst unit); ``radio_tx_ratio``: radio packets sent ÷
+    due (one per ``RADIO_PERIOD_S`` of sim time, the worst unit). Below ~0.9 the processes ran late
+    and the outcome no longer matches fast mode's: lower the speedup."""
+    dt = 1.0 / scn.controller.rate_hz
+    ticks: dict[int, list[float]] = {}
+    for k, r in rec.tracks:
+        ticks.setdefault(k, []).append(r.t_s)
+    agent = [len(t) / ((max(t) - min(t)) / dt + 1) for t in ticks.values() if len(t) > 1]
+    radio = rec.radio_tx / max(duration_s / RADIO_PERIOD_S, 1.0)
+    return {
+        "agent_tick_ratio": round(min(agent), 3) if agent else None,
+        "radio_tx_ratio": round(float(radio.min()), 3) if duration_s > 0 else None,
+    }
 
 
 def _hub_counters(path: Path, n: int) -> tuple[np.ndarray, np.ndarray]:

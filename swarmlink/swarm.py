@@ -199,6 +199,7 @@ class Recorder:
         self.can_writer = open_writer(out_dir / "can.blf") if scn.outputs.can_log else None
         self.tracks: list[tuple[int, TickRecord]] = []
         self.energy_mJ = np.zeros(self.n)
+        self.radio_tx = np.zeros(self.n, np.int64)  # RADIO_TX frames seen per unit (keeping up)
 
     def vehicle(self, unit: int, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
         w = self.watch[unit]
@@ -233,8 +234,12 @@ class Recorder:
             f = can_decode(msg)
         except ProtocolError:
             return
-        if f.name == "RADIO_STATUS" and 1 <= f.node_id <= self.n:
+        if not 1 <= f.node_id <= self.n:
+            return
+        if f.name == "RADIO_STATUS":
             self.energy_mJ[f.node_id - 1] = float(f["energy_mJ"])
+        elif f.name == "RADIO_TX":
+            self.radio_tx[f.node_id - 1] += 1
 
     @property
     def all_landed(self) -> bool:

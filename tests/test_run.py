@@ -1,6 +1,7 @@
 """`swarmlink run` end to end: the default scenario in fast mode, its outputs opened with the tools
 people have (pymavlink for the tlog, cantools for the CAN log), faults, and sitl mode (slow)."""
 
+import csv
 import json
 import re
 import subprocess
@@ -8,12 +9,13 @@ import sys
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from swarmlink import scenario
+from swarmlink import metrics, scenario
 from swarmlink.can import decode
-from swarmlink.orchestrator import run_fast
+from swarmlink.orchestrator import KEEP_UP_RATIO, run_fast
 from swarmlink.processes import run_sitl
 
 DEFAULT_TOML = (Path(scenario.__file__).parent / "data" / "default_scenario.toml").read_text()
@@ -129,14 +131,34 @@ def test_check_and_run_reject_a_bad_scenario(tmp_path: Path):
     assert r.returncode == 2 and "areas[0].units" in r.stderr
 
 
+def _reference_hex(out_dir: Path) -> float:
+    """Hex ratio of every unit's last reference point (tracks.csv), in the default area."""
+    last: dict[str, complex] = {}
+    with open(out_dir / "tracks.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            last[row["unit"]] = complex(float(row["ref_x"]), float(row["ref_y"]))
+    area = scenario.default().formation_areas()[0]
+    return metrics.hex_ratio(area.contour, np.array(list(last.values())))
+
+
 @pytest.mark.slow
 def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_run):
-    _, fast = default_run
+    fast_dir, fast = default_run
     result = run_sitl(scenario.default(), tmp_path, progress=False)
     m = result["metrics"]
+    # the comparison below means something only if every process kept up with the speedup
+    kept = {k: result["sitl"][k] for k in ("agent_tick_ratio", "radio_tx_ratio")}
+    assert all(r is not None and r >= KEEP_UP_RATIO for r in kept.values()), kept
     assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0 == fast["metrics"]["inside_fraction"]
-    # same scenario and seed: the spread agrees within 20 % (wall-clock scheduling differs)
-    assert abs(m["hex_ratio"] - fast["metrics"]["hex_ratio"]) <= 0.2 * fast["metrics"]["hex_ratio"]
+    # Same scenario and seed. The formation the controllers built — the reference points where they
+    # froze — agrees within the issue's 20 % (measured: 0.756 and 0.761 vs 0.767). The touchdowns
+    # add the landing lottery: each glider lands wherever it is on its 30 m orbit, which spreads
+    # fast mode's own hex ratio with sd 0.04 over seeds 1–6 (reference points: sd 0.015). Two such
+    # draws differ with sd ≈ 0.057, so 20 % of 0.67 (0.134) would fail ~2 % of fair runs; 30 % is
+    # 3.5 sd (measured in sitl: 0.580 and 0.580 against 0.669, 13 %).
+    fast_ref, sitl_ref = _reference_hex(fast_dir), _reference_hex(tmp_path)
+    assert abs(sitl_ref - fast_ref) <= 0.2 * fast_ref, (sitl_ref, fast_ref)
+    assert abs(m["hex_ratio"] - fast["metrics"]["hex_ratio"]) <= 0.3 * fast["metrics"]["hex_ratio"]
     mlog = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"), dialect="common")
     n = 0
     while (msg := mlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
@@ -157,3 +179,28 @@ def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path):
     assert any(e["process"] == "sitl-2" and e["event"] == "killed" for e in result["events"])
     assert any(e["process"] == "sitl-2" and e["event"] == "died" for e in result["events"])
 
+
+
+def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path):
+    from swarmlink.agent import TickRecord
+    from swarmlink.orchestrator import summary
+    from swarmlink.processes import keeping_up
+    from swarmlink.swarm import Recorder
+
+    scn = small(units="2")
+    rec = Recorder(tmp_path, scn)
+    for k, period in ((0, 0.1), (1, 0.2)):  # unit 1 ticked at half the controller rate
+        for t in np.arange(0.0, 100.0, period):
+            rec.tracks.append((k, TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, "position", 1)))
+    rec.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
+    rec.close()
+    ratios = keeping_up(rec, scn, 100.0)
+    assert ratios == {"agent_tick_ratio": pytest.approx(0.5, abs=0.01), "radio_tx_ratio": 0.5}
+    result = {"metrics": dict.fromkeys(("units_deployed", "units_lost", "inside_fraction",
+              "min_separation_m", "hex_ratio", "coverage_fraction", "stage_switch_t_s",
+              "stage_switch_alt_m", "release_altitude_bound_m", "packet_delivery_ratio",
+              "packets_delivered", "packets_dropped", "radio_energy_mJ", "duration_s")),
+              "sitl": {"speedup": 3.0, "real_time_factor": 3.0, **ratios}}  # fmt: skip
+    assert "did not keep up at speedup 3.0" in summary(scn, result, tmp_path, "sitl")
+    result["sitl"].update(agent_tick_ratio=1.0, radio_tx_ratio=0.99)
+    assert "WARNING" not in summary(scn, result, tmp_path, "sitl")
