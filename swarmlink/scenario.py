@@ -368,7 +368,7 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         name=scn.string("name", "default"),
         seed=scn.integer("seed", 1, ge=0),
         mode=scn.string("mode", "fast", choices=MODES),
-        speedup=scn.number("speedup", 5.0, gt=0),
+        speedup=scn.number("speedup", 3.0, gt=0),
         time_limit_s=scn.number("time_limit_s", 900.0, gt=0),
         origin=LocalFrame(
             origin.number("lat_deg", ge=-90, le=90),

@@ -204,7 +204,7 @@ def test_unreadable_file_is_named(tmp_path):
 def test_default_is_the_documented_scenario():
     scn = scenario.default()
     assert scn.source == "<default>" and (scn.name, scn.seed, scn.mode) == ("default", 1, "fast")
-    assert (scn.speedup, scn.time_limit_s) == (5.0, 900.0)
+    assert (scn.speedup, scn.time_limit_s) == (3.0, 900.0)
     assert scn.origin == LocalFrame(-37.80, 144.96, 30.0)
     assert scn.n_units == 12 and len(scn.areas) == 1 and scn.areas[0].weights is None
     shape = scn.areas[0].shape
