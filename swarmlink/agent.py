@@ -49,7 +49,7 @@ VEL_ONLY = 0b0000_1111_1100_0111  # type_mask: use vx/vy/vz only
 GLIDE_PITCH_DEG = -4.0  # attitude mode: nominal glide pitch; the SITL clamps it for airspeed
 BANK_MAX_DEG = 30.0  # attitude mode: commanded bank limit
 BANK_PER_RAD = 40.0  # attitude mode: degrees of bank per radian of course error
-LANDED_ALT_M = 0.5  # a unit this close to the ground has landed: not a formation member any more
+LANDED_ALT_M = 0.5  # a peer this close to the ground has landed: not a formation member any more
 SWARM_PERIOD_S = 0.5  # own position to the swarm network at most this often (2 Hz)
 MAX_CATCHUP = 5  # a late tick moves the reference by at most this many controller periods
 
@@ -191,10 +191,13 @@ class Agent:
                 fix = self._fix(msg, now_s)
                 if fix is not None:
                     self.own = fix
-                    self.landed = self.landed or fix.alt_m <= LANDED_ALT_M
                     if now_s >= self._next_forward_s:
                         self._forward.append(bytes(msg.get_msgbuf()))
                         self._next_forward_s = now_s + SWARM_PERIOD_S
+            elif kind == "EXTENDED_SYS_STATE":
+                # the vehicle's own word, not a height: a glider floats in ground effect below
+                # half a metre for seconds, and without setpoints it would fly off in failsafe
+                self.landed = self.landed or msg.landed_state == M.MAV_LANDED_STATE_ON_GROUND
             elif kind == "COMMAND_ACK" and msg.command in self._pending_commands:
                 if msg.result == M.MAV_RESULT_ACCEPTED:
                     self._pending_commands.pop(msg.command)

@@ -169,3 +169,14 @@ def test_hub_range_and_loss():
     with pytest.raises(ValueError, match="packet_loss"):
         HubConfig(n_units=3, frame=FRAME, packet_loss=1.0)
     assert np.all(np.diag(hub.delivered) == 0)
+
+
+def test_landed_is_the_vehicles_word_not_a_height(agent: Agent):
+    """A glider floats in ground effect below 0.5 m; the agent steers until the vehicle says
+    EXTENDED_SYS_STATE landed_state ON_GROUND (it used to stop at 0.5 m and the glider flew off)."""
+    agent.on_vehicle(position(1, -800, 0, alt_m=0.3), 0.0)
+    assert agent.tick(0.1).record.setpoint == "position"
+    landed = M.MAVLink_extended_sys_state_message(0, M.MAV_LANDED_STATE_ON_GROUND)
+    agent.on_vehicle(Encoder(1, 1).pack(landed), 0.15)
+    agent.on_vehicle(position(1, -800, 0, alt_m=0.0), 0.15)
+    assert agent.tick(0.2).record.setpoint == "none"

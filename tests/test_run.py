@@ -151,11 +151,12 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
     assert all(r is not None and r >= KEEP_UP_RATIO for r in kept.values()), kept
     assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0 == fast["metrics"]["inside_fraction"]
     # Same scenario and seed. The formation the controllers built — the reference points where they
-    # froze — agrees within the 20 % (measured: 0.756 and 0.761 vs 0.767). The touchdowns
+    # froze — agrees within the 20 % (measured: 0.790 vs 0.767). The touchdowns
     # add the landing lottery: each glider lands wherever it is on its 30 m orbit, which spreads
     # fast mode's own hex ratio with sd 0.04 over seeds 1–6 (reference points: sd 0.015). Two such
     # draws differ with sd ≈ 0.057, so 20 % of 0.67 (0.134) would fail ~2 % of fair runs; 30 % is
-    # 3.5 sd (measured in sitl: 0.580 and 0.580 against 0.669, 13 %).
+    # 3.5 sd (measured in sitl: 0.703 against 0.683, 3 %; 0.58–0.60 before the agent waited for
+    # the vehicle's ON_GROUND).
     fast_ref, sitl_ref = _reference_hex(fast_dir), _reference_hex(tmp_path)
     assert abs(sitl_ref - fast_ref) <= 0.2 * fast_ref, (sitl_ref, fast_ref)
     assert abs(m["hex_ratio"] - fast["metrics"]["hex_ratio"]) <= 0.3 * fast["metrics"]["hex_ratio"]
