@@ -40,9 +40,6 @@ def _run(args: argparse.Namespace) -> int:
         scn = scn.with_overrides(
             seed=args.seed, mode=args.mode, units=args.units, speedup=args.speedup
         )
-        from .swarm import check_radio
-
-        check_radio(scn)
     except ScenarioError as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2

@@ -33,7 +33,7 @@ from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
 from .procutil import scenario_argv
 from .scenario import Scenario
-from .swarm import RADIO_PERIOD_S, Recorder, check_radio, lost_units, release_states
+from .swarm import RADIO_PERIOD_S, Recorder, lost_units, release_states
 
 STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
 STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
@@ -160,7 +160,6 @@ def run_sitl(
 
     from .orchestrator import outcome, write_outputs
 
-    check_radio(scn)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "logs").mkdir(exist_ok=True)
     sup = Supervisor(out_dir)

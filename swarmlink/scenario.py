@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from firmware_sim.medium import ChannelParams
+
 from .analysis import suggest_params, thesis_damping
 from .contour import Contour
 from .errors import ContourError, ParameterError, ScenarioError
@@ -138,13 +140,26 @@ class ControllerSpec:
     guard_m: float  # reference points keep this far inside an area: the vehicle circles them
 
 
+#: The swarm's RF channel (:mod:`swarmlink.swarm` says why): R_0 at 10 cm with a CC2591-class range
+#: extender and 3 dBi antennas, dBm; the CIR threshold before despreading (the CC2420 spreads 4 bits
+#: over 32 chips, 9 dB processing gain, so 0.01 on air is about the thesis' γ_t = 0.1 after it).
+SWARM_R0_DBM = -5.0
+SWARM_GAMMA_T = 0.01
+MESH_LAWS = ("all_to_all", "fixed")  # the swarm network is a mesh of peers (§5.1)
+
+
 @dataclass(frozen=True)
 class RadioSpec:
-    law: str  # power-control law name, validated against the registry by the radio
+    law: str  # mesh power-control law, one of MESH_LAWS
     R_t_dbm: float  # target received power (SPEC §6)
     packet_loss: float
     range_m: float
-    medium: dict[str, float]  # passed through to the RF medium
+    medium: dict[str, float]  # ChannelParams overrides, checked on load
+
+    def channel_params(self) -> ChannelParams:
+        """The swarm channel with ``medium``'s overrides (validated by :func:`_cross_check`)."""
+        base = ChannelParams(r0_dbm=SWARM_R0_DBM, gamma_t=SWARM_GAMMA_T)
+        return replace(base, **self.medium)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -676,6 +691,19 @@ def _area(t: _Table, index: int, base: Path) -> AreaSpec:
 def _cross_check(s: Scenario) -> None:
     """Rules between keys, checked on load and after overrides."""
     src, ctl = s.source, s.controller
+    if s.radio.law not in MESH_LAWS:
+        raise ScenarioError(
+            f"{src}: radio.law: the swarm network is a mesh of peers; expected one of "
+            f"{', '.join(MESH_LAWS)}, got {s.radio.law!r}"
+        )
+    names = {f.name for f in fields(ChannelParams)}
+    bad = sorted(set(s.radio.medium) - names)
+    if bad:
+        raise ScenarioError(f"{src}: radio.medium: unknown key(s) {bad}; allowed: {sorted(names)}")
+    try:
+        s.radio.channel_params()
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{src}: radio.medium: {err}") from err
     if not ctl.d_c_m > ctl.d_0_m:
         raise ScenarioError(
             f"{src}: controller.d_c_m: expected > d_0_m ({ctl.d_0_m:g}), got {_show(ctl.d_c_m)}"

@@ -13,13 +13,13 @@ whom, and the hub relays positions over exactly those links. The link budget of 
 (−39 dBm at 10 cm, −95 dBm sensitivity: ~60 m in free space) cannot span a swarm released a
 kilometre out, so the swarm's channel adds 34 dB: a CC2591-class range extender (+22 dB PA,
 +6 dB LNA) and 3 dBi antennas at both ends (R_0 = −5 dBm), about 3 km of free-space range at full
-power; the CIR threshold is taken before despreading (``SWARM_GAMMA_T``). Scenario ``radio.medium``
-keys override any :class:`firmware_sim.medium.ChannelParams` field.
+power; the CIR threshold is taken before despreading (``SWARM_GAMMA_T``; both constants live in
+:mod:`swarmlink.scenario`, which checks the scenario's ``radio.medium`` overrides of any
+:class:`firmware_sim.medium.ChannelParams` field on load).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 import struct
@@ -32,7 +32,7 @@ import numpy as np
 
 from firmware_sim.air import Air
 from firmware_sim.loop import Router
-from firmware_sim.medium import ChannelParams, Medium
+from firmware_sim.medium import Medium
 from firmware_sim.node import NodeConfig, RadioNode
 from sitl.fdm import InitialState
 from sitl.node import SitlNode, make_node
@@ -41,41 +41,14 @@ from .agent import Agent, AgentConfig, TickRecord
 from .can import decode as can_decode
 from .can.record import open_writer
 from .clock import StepClock
-from .errors import ProtocolError, ScenarioError
+from .errors import ProtocolError
 from .formation import Area
 from .hub import HubConfig, SwarmHub
 from .mavlink.codec import DatagramParser
 from .scenario import Scenario
 
-SWARM_R0_DBM = -5.0  # R_0 at 10 cm with the range extender and antennas (module doc), dBm
-# CIR threshold before despreading: the CC2420 spreads 4 bits over 32 chips (9 dB processing gain),
-# so 0.01 on air is about the thesis' γ_t = 0.1 after despreading
-SWARM_GAMMA_T = 0.01
 RADIO_PERIOD_S = 1.0  # one position-size broadcast per unit per second on the radio mesh
-MESH_LAWS = ("all_to_all", "fixed")  # the swarm network is a mesh of peers (§5.1)
 _TOUCHDOWN = re.compile(r"touchdown (-?\d+\.\d+),(-?\d+\.\d+)")
-
-
-def channel_params(scn: Scenario) -> ChannelParams:
-    base = ChannelParams(r0_dbm=SWARM_R0_DBM, gamma_t=SWARM_GAMMA_T)
-    names = {f.name for f in dataclasses.fields(ChannelParams)}
-    bad = sorted(set(scn.radio.medium) - names)
-    if bad:
-        raise ScenarioError(
-            f"{scn.source}: radio.medium: unknown key(s) {bad}; allowed: {sorted(names)}"
-        )
-    try:
-        return dataclasses.replace(base, **scn.radio.medium)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(f"{scn.source}: radio.medium: {err}") from err
-
-
-def check_radio(scn: Scenario) -> None:
-    if scn.radio.law not in MESH_LAWS:
-        raise ScenarioError(
-            f"{scn.source}: radio.law: the swarm network is a mesh of peers; expected one of "
-            f"{', '.join(MESH_LAWS)}, got {scn.radio.law!r}"
-        )
 
 
 def guarded_areas(scn: Scenario, areas: list[Area]) -> tuple[Area, ...]:
@@ -152,7 +125,7 @@ def radio_nodes(scn: Scenario) -> list[RadioNode]:
 def air(scn: Scenario) -> Air:
     z = scn.release_positions()
     pos = np.c_[z.real, z.imag, np.full(z.size, scn.units.alt_m)]
-    medium = Medium(scn.n_units, channel_params(scn), rng=np.random.default_rng(scn.seed))
+    medium = Medium(scn.n_units, scn.radio.channel_params(), rng=np.random.default_rng(scn.seed))
     return Air(list(range(1, scn.n_units + 1)), pos, medium)
 
 
@@ -257,7 +230,6 @@ class FastSwarm:
     """Every part of the scenario in this process over in-memory links, lock-stepped."""
 
     def __init__(self, scn: Scenario, recorder: Recorder):
-        check_radio(scn)
         self.scn = scn
         self.rec = recorder
         areas = scn.formation_areas()

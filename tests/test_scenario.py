@@ -58,9 +58,15 @@ BAD = [
     # packet loss must be below 1
     pytest.param(BASE + "[radio]\npacket_loss = 1.0\n", "radio.packet_loss",
                  "≥ 0 and < 1, got 1.0", id="loss-range"),
-    # medium values must be numbers (keys pass through)
+    # medium values must be numbers
     pytest.param(BASE + '[radio]\nmedium = { sigma_db = "4" }\n', "radio.medium.sigma_db",
                  "expected a number", id="medium-str"),
+    # medium keys are ChannelParams fields, checked on load (not first when the medium is built)
+    pytest.param(BASE + "[radio]\nmedium = { gamma_tt = 0.1 }\n", "radio.medium",
+                 "unknown key(s) ['gamma_tt']", id="medium-key"),
+    # the swarm network is a mesh: a client-server law is refused on load, by check as by run
+    pytest.param(BASE + '[radio]\nlaw = "centralised_linear"\n', "radio.law",
+                 "mesh of peers", id="law-not-mesh"),
     # a choice outside the allowed set
     pytest.param(BASE + '[controller]\noutput = "speed"\n', "controller.output",
                  "expected one of velocity, attitude, position, got 'speed'", id="bad-choice"),
