@@ -1,8 +1,9 @@
 """Wiring sans-I/O radio endpoints (RadioNode, Air) to each other and to a python-can bus.
 
 :class:`Router` delivers frames between the endpoints one process hosts exactly as a bus does
-(everyone but the sender), so ``run_lockstep`` (in-memory, seeded, deterministic: fast mode) and
-``serve`` (a real python-can bus, a clock: sitl mode) run the same objects.
+(everyone but the sender), so in-memory stepping (``run_lockstep`` for the chapter-5 emulation,
+:meth:`Router.tick`/:meth:`Router.receive` from fast mode's loop) and ``serve`` (a real python-can
+bus, a clock: sitl mode) run the same objects.
 """
 
 from __future__ import annotations

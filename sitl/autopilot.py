@@ -11,7 +11,7 @@ Loops, outermost first (DESIGN "Fixed-wing reality"):
       Aircraft" 2012, eq. 10.13, plus a V/R turn-rate feed-forward near the circle), radius never
       below the envelope's orbit minimum;
   failsafe: no setpoint for ``setpoint_timeout_s`` of sim time -> orbit the point where the
-  failsafe began at ``failsafe_radius_m``, clockwise, at cruise airspeed.
+  failsafe began at ``orbit_radius_m``, clockwise, at cruise airspeed.
 * airspeed hold through pitch (no throttle): too fast -> pitch up.
 * attitude hold: aileron from bank error and roll rate, elevator from pitch error and pitch rate,
   rudder against sideslip (turn coordination).

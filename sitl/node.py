@@ -1,9 +1,9 @@
 """One SITL vehicle without sockets: glider + MAVLink endpoint + the clock it is given.
 
-The same object runs behind a UDP socket (:mod:`sitl.cli`) or an in-memory transport in one
-process (``fast`` mode): feed it datagrams with :meth:`SitlNode.receive`, let it catch up with its
-clock with :meth:`SitlNode.advance`, and send what :meth:`SitlNode.data_to_send` returns to every
-address in :meth:`SitlNode.destinations`.
+The same object runs behind a UDP socket (:mod:`sitl.cli`) or in one process with no transport at
+all (``fast`` mode, :class:`swarmlink.swarm.FastSwarm`): feed it datagrams with
+:meth:`SitlNode.receive`, let it catch up with its clock with :meth:`SitlNode.advance`, and send
+what :meth:`SitlNode.data_to_send` returns to every address in :meth:`SitlNode.destinations`.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ What it speaks (issue 4, item 3):
   SYS_STATUS 1 Hz (``errors_comm`` = rejected input), EXTENDED_SYS_STATE 1 Hz, SYSTEM_TIME 1 Hz,
   HOME_POSITION every 5 s; TIMESYNC answered; STATUSTEXT at touchdown;
 * COMMAND_LONG / COMMAND_INT: SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
-  REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, and :data:`MAV_CMD_SIM_STEP` (lock-step);
+  REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_CHANGE_SPEED (guided airspeed), and
+  :data:`MAV_CMD_SIM_STEP` (lock-step);
   everything else gets MAV_RESULT_UNSUPPORTED -- every command addressed to us gets a COMMAND_ACK;
 * SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (position-only -> orbit the point, velocity-only ->
   track the course; altitude and z velocity ignored: a glider cannot hold height) and

@@ -538,10 +538,12 @@ def main(argv: list[str] | None = None) -> int:
     """`swarmlink-agent`: one unit's controller daemon against its vehicle, the swarm hub and CAN.
 
         swarmlink-agent --scenario FILE|default --unit 0 --vehicle 127.0.0.1:5760 \\
-            --hub 127.0.0.1:PORT [--bus remote:127.0.0.1:PORT] [--tracks agent-1.csv]
+            --hub 127.0.0.1:PORT [--bus remote:127.0.0.1:PORT] [--tracks agent-1.csv] \\
+            [--units N] [--seed N] [--speedup X]
 
     The vehicle is any MAVLink autopilot reachable over UDP (the agent sends first, as pymavlink's
-    ``udpout`` does). The controller runs at ``controller.rate_hz`` of wall time × speedup.
+    ``udpout`` does). The controller runs at ``controller.rate_hz`` of wall time × speedup (the
+    scenario's unless ``--speedup`` is given: 1 against a vehicle that flies in real time).
     """
     import argparse
     import csv

@@ -26,7 +26,7 @@ DBC_NAME = "swarmlink.dbc"  # package data of swarmlink.can
 FRAME_ID_MASK = 0x1FFFFF80  # keep priority and type, drop the source node ID (bits 6–0)
 NODE_ID_MASK = 0x7F  # bits 6–0: source node ID
 MAX_RADIO_NODE_ID = 125  # radios use 1..125
-TOOL_NODE_ID = 126  # an orchestrator or a tool sending RADIO_CONFIG / RADIO_POSITION
+TOOL_NODE_ID = 126  # an orchestrator or a tool sending RADIO_CONFIG
 MEDIUM_NODE_ID = 127  # the RF medium, source of every RADIO_RSSI
 BROADCAST = 0  # dest / target 0 means every node
 

@@ -2,7 +2,8 @@
 
 A bus is named by one string, ``interface:channel``:
 
-* ``virtual:NAME`` — python-can's in-process virtual bus (one process, tests, fast mode);
+* ``virtual:NAME`` — python-can's in-process virtual bus (one process, tests; fast mode calls
+  the radio endpoints directly);
 * ``remote:127.0.0.1:PORT`` (or ``remote:ws://127.0.0.1:PORT/``) — python-can-remote across
   processes through the server that :func:`make_server` starts (``swarmlink-radio bus``);
 * ``socketcan:can0`` — a real or vcan interface where the host has SocketCAN.

@@ -2,7 +2,7 @@
 
 ``codec`` turns datagrams from one peer into pymavlink messages (counting what it rejects) and packs
 messages with a sequence number; ``transport`` moves datagrams over UDP or an in-memory hub behind
-one small interface, so the same endpoint runs in ``sitl`` and ``fast`` mode.
+one small interface. Fast mode needs neither transport: it hands bytes to the sans-I/O endpoints.
 """
 
 from swarmlink.mavlink.codec import DatagramParser, Encoder, mavlink

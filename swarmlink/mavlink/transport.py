@@ -2,7 +2,8 @@
 the timeout contract, a backend fills in ``_recv_internal`` and ``_send_internal``).
 
 * :class:`UdpTransport` -- a real UDP socket, bound to 127.0.0.1 by default.
-* :class:`MemoryTransport` -- an address on a :class:`MemoryHub`, for one-process ``fast`` mode.
+* :class:`MemoryTransport` -- an address on a :class:`MemoryHub`, in one process (fast mode does
+  not need it: it calls the sans-I/O endpoints directly).
 
 A send to a peer that is gone is counted in ``send_errors`` and logged, never raised: a networked
 process must not die because a listener went away.
