@@ -120,8 +120,13 @@ class SwarmHub:
 
     @property
     def packet_delivery_ratio(self) -> float:
-        total = int(self.delivered.sum() + self.dropped.sum())
-        return float(self.delivered.sum() / total) if total else math.nan
+        return delivery_ratio(self.delivered, self.dropped)
+
+
+def delivery_ratio(delivered: np.ndarray, dropped: np.ndarray) -> float:
+    """Datagrams relayed ÷ relayed + dropped over every link; NaN before any traffic."""
+    total = int(delivered.sum() + dropped.sum())
+    return float(delivered.sum() / total) if total else math.nan
 
 
 def _source_system(data: bytes) -> int | None:

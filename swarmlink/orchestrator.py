@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -18,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from . import analysis, metrics
+from .hub import delivery_ratio
 from .scenario import Scenario
-from .swarm import FastSwarm, Recorder, lost_units
+from .swarm import FastSwarm, Progress, Recorder, lost_units
 
 
 def _versions() -> dict[str, str]:
@@ -159,8 +159,7 @@ def outcome(
     m["stage_switch_t_s"], m["stage_switch_alt_m"] = _r(switch[0], 3), _r(switch[1], 3)
     m["release_altitude_bound_m"] = _r(release_altitude_bound_m(scn), 3)
     m["duration_s"] = _r(duration_s, 3)
-    total = int(hub_delivered.sum() + hub_dropped.sum())
-    m["packet_delivery_ratio"] = _r(float(hub_delivered.sum()) / total) if total else None
+    m["packet_delivery_ratio"] = _r(delivery_ratio(hub_delivered, hub_dropped))
     m["packets_delivered"], m["packets_dropped"] = int(hub_delivered.sum()), int(hub_dropped.sum())
     m["radio_energy_mJ"] = _r(float(rec.energy_mJ.sum()), 3)
     return {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
@@ -361,19 +360,11 @@ def write_outputs(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir:
 
 
 def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
-    from tqdm import tqdm
-
     rec = Recorder(out_dir, scn)
     swarm = FastSwarm(scn, rec)
-    bar = tqdm(total=round(scn.time_limit_s), unit="sim s", disable=not progress, file=sys.stderr)
-
-    def tick(t_s: float, landed: int) -> None:
-        bar.n = round(t_s)
-        bar.set_postfix_str(f"landed {landed}/{scn.n_units}", refresh=False)
-        bar.update(0)
-
+    bar = Progress(scn, progress)
     try:
-        duration = swarm.run(tick)
+        duration = swarm.run(bar)
     finally:
         bar.close()
         rec.close()

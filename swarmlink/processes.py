@@ -33,7 +33,7 @@ from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
 from .procutil import scenario_argv
 from .scenario import Scenario
-from .swarm import RADIO_PERIOD_S, Recorder, lost_units, release_states
+from .swarm import RADIO_PERIOD_S, Progress, Recorder, lost_units, release_states
 
 STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
 STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
@@ -156,8 +156,6 @@ def run_sitl(
     SIM_STEP at ``STEP_HZ``; each agent runs on its own vehicle's time (``time_boot_ms``), so the
     whole swarm shares one sim time and a slow start delays nobody's release.
     """
-    from tqdm import tqdm
-
     from .orchestrator import outcome, write_outputs
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -172,7 +170,7 @@ def run_sitl(
     bus = None
     t_sim = 0.0
     dead_units: set[int] = set()
-    bar = tqdm(total=round(scn.time_limit_s), unit="sim s", disable=not progress, file=sys.stderr)
+    bar = Progress(scn, progress)
     try:
         spec = remote_spec(
             int(
@@ -245,11 +243,8 @@ def run_sitl(
             for c in sup.check(t_sim):
                 if c.name.startswith("sitl-"):
                     dead_units.add(int(c.name.split("-")[1]) - 1)
-            landed = sum(w.touchdown is not None for w in rec.watch)
-            bar.n = min(round(t_sim), bar.total)
-            bar.set_postfix_str(f"landed {landed}/{scn.n_units}", refresh=False)
-            bar.update(0)
-            if all(w.touchdown is not None or k in dead_units for k, w in enumerate(rec.watch)):
+            bar(t_sim, rec.landed_count())
+            if rec.done(dead_units):
                 break
             if t_sim >= scn.time_limit_s:
                 break

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import re
 import struct
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -195,9 +196,10 @@ class Recorder:
                     w.touchdown = (float(m.group(1)), float(m.group(2)))
                     w.touchdown_t_s = t_s
 
-    def setpoint(self, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
+    def setpoint(self, data: bytes, t_s: float) -> None:
+        """A setpoint an agent sent its vehicle (fast mode: sitl agents send theirs directly)."""
         if self.tlog is not None:
-            self.tlog.write(struct.pack(">Q", int((t_s if stamp_s is None else stamp_s) * 1e6)))
+            self.tlog.write(struct.pack(">Q", int(t_s * 1e6)))
             self.tlog.write(data)
 
     def can(self, msg: can.Message) -> None:
@@ -214,15 +216,38 @@ class Recorder:
         elif f.name == "RADIO_TX":
             self.radio_tx[f.node_id - 1] += 1
 
-    @property
-    def all_landed(self) -> bool:
-        return all(w.touchdown is not None for w in self.watch)
+    def landed_count(self) -> int:
+        return sum(w.touchdown is not None for w in self.watch)
+
+    def done(self, dead: set[int]) -> bool:
+        """Every unit has touched down or its vehicle is dead: the run can stop."""
+        return all(w.touchdown is not None or k in dead for k, w in enumerate(self.watch))
 
     def close(self) -> None:
         if self.tlog is not None:
             self.tlog.close()
         if self.can_writer is not None:
             self.can_writer.stop()
+
+
+class Progress:
+    """The run's progress bar on stderr (both modes): sim seconds of the time limit, units landed."""
+
+    def __init__(self, scn: Scenario, enabled: bool):
+        from tqdm import tqdm
+
+        self.n_units = scn.n_units
+        self.bar = tqdm(
+            total=round(scn.time_limit_s), unit="sim s", disable=not enabled, file=sys.stderr
+        )
+
+    def __call__(self, t_s: float, landed: int) -> None:
+        self.bar.n = min(round(t_s), self.bar.total)
+        self.bar.set_postfix_str(f"landed {landed}/{self.n_units}", refresh=False)
+        self.bar.update(0)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 # --- fast mode ---------------------------------------------------------------------------------
@@ -286,8 +311,8 @@ class FastSwarm:
         while self.t_s < limit - 1e-9:
             self.step()
             if progress is not None:
-                progress(self.t_s, sum(w.touchdown is not None for w in self.rec.watch))
-            if all(w.touchdown is not None or k in self.dead for k, w in enumerate(self.rec.watch)):
+                progress(self.t_s, self.rec.landed_count())
+            if self.rec.done(self.dead):
                 break
         return self.t_s
 
