@@ -217,24 +217,30 @@ def _logcosh(x: float) -> float:
     return x + math.log1p(math.exp(-2 * x)) - math.log(2.0)
 
 
+def _drag_scale(m: float, rho: float, A_r: float, C_d: float) -> tuple[float, float]:
+    """(k = ρ A_r C_d, the rate √(g k / 2m)) of the drag fall (4.3.32–4.3.33), every input checked."""
+    k = _pos("rho", rho) * _pos("A_r", A_r) * _pos("C_d", C_d)
+    return k, math.sqrt(G_M_S2 * k / (2 * _pos("m", m)))
+
+
 def free_fall_distance(t_s: float, m: float, rho: float, A_r: float, C_d: float) -> float:
     """d(t) = (2m/(ρ A_r C_d)) ln cosh(t √(g ρ A_r C_d / 2m)) (4.3.33): fall from rest with drag."""
-    k = _pos("rho", rho) * _pos("A_r", A_r) * _pos("C_d", C_d)
-    return 2 * _pos("m", m) / k * _logcosh(t_s * math.sqrt(G_M_S2 * k / (2 * m)))
+    k, rate = _drag_scale(m, rho, A_r, C_d)
+    return 2 * m / k * _logcosh(t_s * rate)
 
 
 def free_fall_speed(t_s: float, m: float, rho: float, A_r: float, C_d: float) -> float:
     """V(t) = √(2mg/(ρ A_r C_d)) tanh(t √(g ρ A_r C_d / 2m)) (4.3.32)."""
-    k = _pos("rho", rho) * _pos("A_r", A_r) * _pos("C_d", C_d)
-    return math.sqrt(2 * m * G_M_S2 / k) * math.tanh(t_s * math.sqrt(G_M_S2 * k / (2 * m)))
+    k, rate = _drag_scale(m, rho, A_r, C_d)
+    return math.sqrt(2 * m * G_M_S2 / k) * math.tanh(t_s * rate)
 
 
 def free_fall_time(h_m: float, m: float, rho: float, A_r: float, C_d: float) -> float:
     """Inverse of :func:`free_fall_distance`: time to fall h from rest."""
-    k = _pos("rho", rho) * _pos("A_r", A_r) * _pos("C_d", C_d)
+    k, rate = _drag_scale(m, rho, A_r, C_d)
     y = max(0.0, h_m) * k / (2 * m)
     acosh_exp = y + math.log1p(math.sqrt(-math.expm1(-2 * y))) if y > 0 else 0.0
-    return acosh_exp / math.sqrt(G_M_S2 * k / (2 * m))
+    return acosh_exp / rate
 
 
 def release_altitude(t_m_s: float, m: float, rho: float, A_r: float, C_d: float) -> float:
@@ -311,7 +317,7 @@ def suggest_params(
         raise ParameterError(f"n_units={n_units!r}: suggest_params needs at least 2 units")
     _, r_c = circle if circle is not None else contour.stage1_circle
     length = contour.length
-    d_m = r_c * math.sqrt(2 * math.pi / (math.sqrt(3) * n_units))
+    d_m = hex_spacing(math.pi * r_c**2, n_units)  # N units hex-packed in the stage-1 circle
     ratio = 1.01 * x_swarm_ratio(n_units)
     delta = d_m / (1 + ratio)
     stiffness = _pos("m", m) * _pos("omega_rad_s", omega_rad_s) ** 2  # k_A1 l(γ), N/m

@@ -82,7 +82,8 @@ class StepClock:
         """Move time forward by ``dt_s`` >= 0 seconds; returns the new time."""
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ParameterError(f"dt_s must be finite and >= 0, got {dt_s!r}")
-        return self.advance_to(self._now_s + dt_s)
+        with self._cond:  # read and move under one lock: two advancing threads lose no step
+            return self.advance_to(self._now_s + dt_s)
 
     def advance_to(self, t_s: float) -> float:
         """Move time forward to ``t_s`` (ignored if ``t_s`` is not later); returns the new time."""

@@ -273,12 +273,12 @@ def simulate(cfg: RefSimConfig) -> RefSimResult:
         if real.gps_sigma_m > 0:
             noise = rng.normal(0.0, real.gps_sigma_m, (n, 2)) @ np.array([1.0, 1j])
             meas = np.where(act, zn + noise, zn)
+        meas_safe = np.where(act, meas, 0)
         known = mask = None
         if peers is not None:
             delivered = (rng.random((n, n)) >= real.packet_loss) & act[None, :] & act[:, None]
-            peers.hear(delivered, np.where(act, meas, 0), t)
+            peers.hear(delivered, meas_safe, t)
             known, mask = peers.view(t)
-        meas_safe = np.where(act, meas, 0)
         u = form.control(
             meas_safe,
             np.where(act, vn, 0),
@@ -305,11 +305,10 @@ def simulate(cfg: RefSimConfig) -> RefSimResult:
         prev_stage = form.stage.copy()
         if not planar:
             assert cfg.vertical is not None
-            fallen = np.array(
-                [cfg.vertical.fallen_m(max(0.0, t_next - tr)) for tr in np.unique(t_rel)]
-            )
-            lookup = dict(zip(np.unique(t_rel).tolist(), fallen.tolist(), strict=True))
-            alt[:n] = alt0[:n] - np.array([lookup[tr] for tr in t_rel[:n]])
+            # one fall per distinct release time (units released together fall together)
+            t_rels, which = np.unique(t_rel[:n], return_inverse=True)
+            fallen = np.array([cfg.vertical.fallen_m(max(0.0, t_next - tr)) for tr in t_rels])
+            alt[:n] = alt0[:n] - fallen[which]
             landed = np.flatnonzero(act & (alt[:n] <= 0))
             for k in landed:
                 touchdowns.append(Touchdown(int(k), t_next, complex(z[k])))

@@ -138,7 +138,7 @@ def test_sec_4_5_1_all_inside_at_touchdown_from_4500_m(realistic):
     assert metrics.inside_fraction(shape, res.final_z) == 1.0
     (sw,) = res.switches
     bound = ch4.bound_for(cfg)
-    h_corr = ch4._alt(bound.corrected_s)
+    h_corr = ch4.FALL.fallen_m(bound.corrected_s)
     # the switch happens high enough: travel to the switch is below the corrected release bound
     assert 0 < sw.travel_m < h_corr
     assert sw.alt_m == pytest.approx(4500 - sw.travel_m)

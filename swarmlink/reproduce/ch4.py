@@ -95,10 +95,6 @@ def bound_for(cfg: RefSimConfig, area: int = 0) -> analysis.ConvergenceBound:
     return analysis.convergence_from_release(z0, cfg.areas[area], EPS_D_M)
 
 
-def _alt(t_s: float) -> float:
-    return analysis.release_altitude(t_s, FALL.m, FALL.rho, FALL.A_r, FALL.C_d)
-
-
 def spread_travel_m(res: RefSimResult) -> float:
     """Vertical travel until every unit is below 2 m/s horizontally (§4.5.1's "fully spread")."""
     t = metrics.convergence_time(res.t_s, res.speed, 2.0)
@@ -137,7 +133,7 @@ def sec4_5_1(out: Path) -> Result:
     ideal, real = simulate(ideal_cfg), simulate(single_target(True))
     shape = ideal_cfg.areas[0].contour
     b = bound_for(ideal_cfg)
-    h_thesis, h_corr = _alt(b.thesis_s), _alt(b.corrected_s)
+    h_thesis, h_corr = FALL.fallen_m(b.thesis_s), FALL.fallen_m(b.corrected_s)
     inside = [metrics.inside_fraction(shape, r.final_z) for r in (ideal, real)]
     sw = [r.switches[0].travel_m for r in (ideal, real)]
     spread = [spread_travel_m(r) for r in (ideal, real)]
@@ -198,8 +194,8 @@ def sec4_5_2(out: Path) -> Result:
     ideal, real = simulate(cfg), simulate(two_targets(True))
     try:
         bounds = [bound_for(cfg, a) for a in (0, 1)]
-        h_thesis = max(_alt(b.thesis_s) for b in bounds)
-        h_corr = max(_alt(b.corrected_s) for b in bounds)
+        h_thesis = max(FALL.fallen_m(b.thesis_s) for b in bounds)
+        h_corr = max(FALL.fallen_m(b.corrected_s) for b in bounds)
         bound_text = f"bound {h_thesis:.0f} m (thesis' form), {h_corr:.0f} m (corrected)"
     except ParameterError as err:  # the X-swarm condition (a4 > 0) fails for this release
         h_corr, bound_text = math.inf, f"no bound: {err}"

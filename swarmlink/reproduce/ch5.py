@@ -6,6 +6,7 @@ fixed here (the thesis prints none): 0 for one-off runs, 0..K−1 for ensembles.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -271,14 +272,17 @@ def sec5_2_direct(out: Path) -> Result:
     )
 
 
-def _emulate(moving: bool) -> list[RadioNode]:
+@functools.cache
+def _emulate(moving: bool) -> tuple[RadioNode, ...]:
+    """The five clients after the seeded lock-step emulation; cached, since the moving row also
+    reads the static one and both are deterministic (read-only to the callers)."""
     nodes = table53.nodes()
     router = Router([*nodes, table53.air(moving=moving, seed=0, asymmetric=True)])
     run_lockstep(router, EMULATION_S, table53.PERIOD_S)
-    return nodes[:5]
+    return tuple(nodes[:5])
 
 
-def _errors(clients: list[RadioNode]) -> tuple[np.ndarray, np.ndarray]:
+def _errors(clients: tuple[RadioNode, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state mean and RMS of R_im − R_t per client, dB."""
     mean, rms = [], []
     for c in clients:
@@ -288,7 +292,7 @@ def _errors(clients: list[RadioNode]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(mean), np.array(rms)
 
 
-def _emulation_figure(clients: list[RadioNode], title: str) -> Figure:
+def _emulation_figure(clients: tuple[RadioNode, ...], title: str) -> Figure:
     fig = Figure(figsize=(10, 8), layout="constrained")
     axes = fig.subplots(3, 2, sharex=True, sharey=True).ravel()
     for ax, c in zip(axes, clients, strict=False):
