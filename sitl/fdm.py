@@ -117,8 +117,6 @@ class Glider:
         if not fdm.run_ic():
             raise ParameterError(f"JSBSim rejected the initial conditions {init!r}")
         self.fdm = fdm
-        self.aircraft = aircraft
-        self.init = init
         self.home = (init.lat_deg, init.lon_deg, init.terrain_alt_m)
         self.autopilot = autopilot or Autopilot(envelope_for(aircraft, fdm))
         self.control_divisor = control_divisor

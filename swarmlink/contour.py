@@ -218,10 +218,6 @@ class Contour:
         """z_c = ∮ z|dz| / l(γ) (3.2.1): the centre of mass of the contour line, not of the area."""
         return complex(np.sum(self.z * self.weights) / self.length)
 
-    @property
-    def z_c(self) -> complex:
-        return self.centroid
-
     @cached_property
     def area(self) -> float:
         return float(self._poly.area)
@@ -304,9 +300,6 @@ class Contour:
             name=f"{self.name} inset {margin_m:g} m",
             max_segment_m=self.mean_segment_m,
         )
-
-    def translated(self, dz: complex) -> Contour:
-        return Contour(self.z + dz, name=self.name)
 
     def as_xy(self) -> np.ndarray:
         """(K, 2) x/y metres, for plotting and files."""

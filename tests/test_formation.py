@@ -18,7 +18,7 @@ from swarmlink.formation import (
     PeerTable,
     check_step,
 )
-from swarmlink.refsim import FreeFall, Realism, RefSimConfig, simulate
+from swarmlink.refsim import FreeFall, Glide, Realism, RefSimConfig, simulate
 from swarmlink.reproduce import ch3, ch4
 
 CIRCLE = Contour.appendix_i(2, 1, 0.0, 100)  # radius 100 m about 0
@@ -211,3 +211,12 @@ def test_vertical_free_fall_matches_4_3_33():
         4500.0, FreeFall().m, FreeFall().rho, FreeFall().A_r, FreeFall().C_d
     )
     assert abs(t_land - t_exact) <= cfg.dt_s  # touchdown is detected within one step
+
+
+def test_glide_descends_at_its_sink_rate():
+    """The refsim's constant-sink vertical model: every unit lands at h / w (within one step)."""
+    cfg = dataclasses.replace(ch4.single_target(False), vertical=Glide(15.0))
+    res = simulate(cfg)
+    assert len(res.touchdowns) == 34
+    t_exact = cfg.release_alt_m / 15.0
+    assert all(abs(td.t_s - t_exact) <= cfg.dt_s for td in res.touchdowns)
