@@ -1,4 +1,4 @@
-"""Start a ``swarmlink-sitl`` child process and learn its port (for tests and the orchestrator).
+"""Start a ``swarmlink-sitl`` child process and learn its port (for tests and the benchmarks).
 
 The child prints ``swarmlink-sitl sysid=N udp=HOST:PORT`` first; :class:`SitlProcess` reads that
 line, so ``--port 0`` (OS-chosen) works. Closing terminates the child, then kills it if it lingers.
@@ -6,6 +6,7 @@ line, so ``--port 0`` (OS-chosen) works. Closing terminates the child, then kill
 
 from __future__ import annotations
 
+import selectors
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -35,10 +36,16 @@ class SitlProcess:
             text=True,
         )
         assert self.proc.stdout is not None
-        line = self.proc.stdout.readline().strip()  # blocks until the child announces itself
+        with selectors.DefaultSelector() as sel:  # a child that hangs silently must not hang us
+            sel.register(self.proc.stdout, selectors.EVENT_READ)
+            ready = sel.select(timeout=STARTUP_TIMEOUT_S)
+        line = self.proc.stdout.readline().strip() if ready else ""
         if not line.startswith("swarmlink-sitl "):
             self.close()
-            raise SitlStartError(f"SITL did not announce its port (exit {self.proc.poll()}): {line!r}")
+            raise SitlStartError(
+                f"SITL did not announce its port within {STARTUP_TIMEOUT_S:g} s "
+                f"(exit {self.proc.poll()}): {line!r}"
+            )
         fields = dict(f.split("=", 1) for f in line.split()[1:])
         self.system_id = int(fields["sysid"])
         host, port = fields["udp"].rsplit(":", 1)
