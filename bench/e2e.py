@@ -1,13 +1,15 @@
 """End-to-end figures (not a test), each beside a baseline measured in the same run.
 
-    python bench/e2e.py [--sitl]            # --sitl adds the sitl-mode real-time factors (minutes)
+    python bench/e2e.py [--sitl [--sitl-units 12,25,50]]   # --sitl: sitl-mode figures (minutes)
 
 1. Agent latency, GLOBAL_POSITION_INT in -> setpoint out (the sans-I/O core: parse, controller,
    reference step, encode), p50/p99 at N = 12 and 50 peers known (target p99 <= 5 ms).
 2. Fast-mode throughput ÷ bare JSBSim stepping of the same N gliders for the same sim time
    (target >= 0.3): what the agents, radios, hub and recording cost on top of the flight model.
-3. (--sitl) sitl-mode real-time factor at N = 12, 25, 50: sim seconds the vehicles advanced per
-   wall second with every process running, against the speedup asked for.
+3. (--sitl) sitl mode at N = 12, 25, 50 and the default speedup: the real-time factor (sim
+   seconds the vehicles advanced per wall second, against the speedup asked for) and whether the
+   agents and radios kept up (ticks and packets made ÷ due): the orchestrator steps the vehicles,
+   so their factor alone reads ~1.00 even when the other processes fall behind.
 """
 
 from __future__ import annotations
@@ -24,7 +26,6 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import jsbsim  # noqa: E402
 
-from sitl.fdm import aircraft_path  # noqa: E402
 from swarmlink import scenario  # noqa: E402
 from swarmlink.agent import Agent  # noqa: E402
 from swarmlink.mavlink.codec import Encoder, mavlink  # noqa: E402
@@ -74,7 +75,6 @@ def bare_jsbsim_s(n: int, sim_s: float) -> float:
         f["ic/vc-kts"] = 23.0
         f.run_ic()
         fdms.append(f)
-    assert aircraft_path  # the SITL finds the same model
     t0 = time.perf_counter()
     for _ in range(round(sim_s / 0.01)):
         for f in fdms:
@@ -95,19 +95,20 @@ def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
     return wall, bare_jsbsim_s(n, sim_s)
 
 
-def sitl_rtf(n: int, speedup: float, sim_s: float) -> float:
-    """Vehicle sim time advanced per wall second (median over units), every process running."""
+def sitl_figures(n: int, sim_s: float) -> dict:
+    """``outcome.json``'s ``sitl`` block for N units at the default speedup, every process running."""
     from swarmlink.processes import run_sitl
 
-    scn = scenario.default().with_overrides(units=n, speedup=speedup)
+    scn = scenario.default().with_overrides(units=n)
     scn = dataclasses.replace(scn, time_limit_s=sim_s)
     with tempfile.TemporaryDirectory() as d:
-        return run_sitl(scn, Path(d), progress=False)["sitl"]["real_time_factor"]
+        return run_sitl(scn, Path(d), progress=False)["sitl"]
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--sitl", action="store_true", help="also measure sitl-mode real-time factors")
+    p.add_argument("--sitl-units", default="12,25,50", help="swarm sizes for --sitl (comma list)")
     args = p.parse_args()
     for n in (12, 50):
         p50, p99 = agent_latency(n)
@@ -119,10 +120,12 @@ def main() -> None:
             f"-> throughput ratio {bare / wall:.2f} (target >= 0.3)"
         )
     if args.sitl:
-        for n in (12, 25, 50):
-            rtf = sitl_rtf(n, speedup=5.0, sim_s=60.0)
+        for n in (int(x) for x in args.sitl_units.split(",")):
+            f = sitl_figures(n, sim_s=60.0)
             print(
-                f"sitl mode N={n}: real-time factor {rtf:.2f} (speedup asked 5.0 -> ratio {rtf / 5.0:.2f})"
+                f"sitl mode N={n}: real-time factor {f['real_time_factor']:.2f} (speedup asked "
+                f"{f['speedup']:g} -> ratio {f['real_time_factor'] / f['speedup']:.2f}); kept up: "
+                f"agent ticks {f['agent_tick_ratio']}, radio packets {f['radio_tx_ratio']}"
             )
 
 
