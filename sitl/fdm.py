@@ -13,6 +13,7 @@ import os
 from dataclasses import dataclass
 
 import jsbsim
+import numpy as np
 import pymap3d
 
 from sitl.autopilot import AircraftState, Autopilot, Controls, Envelope
@@ -41,6 +42,26 @@ MINISGS_ENVELOPE = Envelope(
     airspeed_max_m_s=15.0,
     orbit_radius_min_m=20.0,
 )
+
+#: minisgs sink rate by airspeed, measured with this SITL (README table): (airspeed m/s, sink m/s)
+MINISGS_SINK = (
+    (5.2, 0.25),
+    (6.0, 0.24),
+    (7.0, 0.19),
+    (8.0, 0.28),
+    (10.0, 0.54),
+    (12.0, 0.94),
+    (15.0, 1.83),
+)
+
+
+def sink_rate_m_s(aircraft: str, airspeed_m_s: float) -> float:
+    """Still-air sink rate at ``airspeed_m_s``: measured for minisgs; NaN for a model we have not
+    measured (no sink rate is better than minisgs' applied to another airframe)."""
+    if aircraft != DEFAULT_AIRCRAFT:
+        return math.nan
+    v, w = zip(*MINISGS_SINK, strict=True)
+    return float(np.interp(airspeed_m_s, v, w))
 
 
 def envelope_for(aircraft: str, fdm: jsbsim.FGFDMExec) -> Envelope:

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from sitl.fdm import sink_rate_m_s
+
 from . import analysis, metrics
 from .hub import delivery_ratio
 from .scenario import Scenario
@@ -40,8 +42,12 @@ def release_altitude_bound_m(scn: Scenario) -> float:
     """The glider form of Prop 4.3.5 with the corrected t_m, per area; the largest.
 
     t_m uses the reference-point dynamics (the thesis' point mass) from the release pattern; the
-    sink rate is the vehicle's at its airspeed (minisgs table, README), so h > w·t_m.
+    sink rate is the vehicle's at its airspeed (minisgs table, README), so h > w·t_m; NaN (null)
+    for an aircraft whose sink rate we have not measured.
     """
+    sink = sink_rate_m_s(scn.units.aircraft, scn.units.airspeed_m_s)
+    if not math.isfinite(sink):
+        return math.nan
     z0 = scn.release_positions()
     assignment = scn.assignment()
     worst = 0.0
@@ -58,29 +64,13 @@ def release_altitude_bound_m(scn: Scenario) -> float:
             b.corrected_s, float(np.max(np.abs(zz - centre)) - r) / scn.controller.ref_speed_max_m_s
         )
         worst = max(
-            worst, analysis.release_altitude_glider(t_m, sink_rate_m_s(scn.units.airspeed_m_s))
+            worst, analysis.release_altitude_glider(t_m, sink)
         )
     return worst
 
 
 #: sitl mode kept up when at least this share of the controller ticks and radio packets due were made
 KEEP_UP_RATIO = 0.9
-
-#: minisgs sink rate by airspeed, measured with our SITL (README, Glider SITL): (m/s, m/s)
-MINISGS_SINK = (
-    (5.2, 0.25),
-    (6.0, 0.24),
-    (7.0, 0.19),
-    (8.0, 0.28),
-    (10.0, 0.54),
-    (12.0, 0.94),
-    (15.0, 1.83),
-)
-
-
-def sink_rate_m_s(airspeed_m_s: float) -> float:
-    v, w = zip(*MINISGS_SINK, strict=True)
-    return float(np.interp(airspeed_m_s, v, w))
 
 
 def outcome(

@@ -205,3 +205,11 @@ def test_another_jsbsim_model_loads_with_an_estimated_envelope_and_glides() -> N
     assert all(env.airspeed_stall_m_s < s.airspeed_m_s < env.airspeed_max_m_s for s in states)
     mean_v = sum(s.airspeed_m_s for s in states) / len(states)
     assert mean_v == pytest.approx(env.airspeed_cruise_m_s, rel=0.15)
+
+
+def test_sink_rate_is_measured_for_minisgs_only():
+    from sitl.fdm import sink_rate_m_s
+
+    assert sink_rate_m_s("minisgs", 12.0) == 0.94
+    assert sink_rate_m_s("minisgs", 11.0) == pytest.approx((0.54 + 0.94) / 2)
+    assert math.isnan(sink_rate_m_s("c172x", 12.0))  # never another airframe's borrowed numbers
