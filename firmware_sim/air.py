@@ -47,7 +47,6 @@ class Air:
         self.motion = motion
         self.tx_dbm = np.full(len(node_ids), np.nan)  # NaN: not heard yet
         self.bad_frame_count = 0
-        self.report_count = 0
         self._last_s: float | None = None
 
     def __repr__(self) -> str:
@@ -97,7 +96,6 @@ class Air:
                     cir_db=round(cir, 2),
                 )
             )
-        self.report_count += len(out)
         return out
 
     def tick(self, now_s: float) -> list[can.Message]:

@@ -189,6 +189,7 @@ def _run(args: argparse.Namespace, stop: list[bool]) -> int:
         serve(router, bus, time.monotonic, duration, should_stop=lambda: stop[0])
         for e in endpoints:
             log.info("%r: bad frames %d", e, e.bad_frame_count)
+        log.info("endpoint failures and send errors: %d", router.error_count)
         return 0
     except TRANSPORT_ERRORS as err:
         log.error("bus %s lost: %s: %s", args.bus, type(err).__name__, err)

@@ -203,7 +203,6 @@ class VehicleEndpoint:
         self._out: list[bytes] = []
         self._last: VehicleTelemetry | None = None
         self._now_s = 0.0
-        self.rx_messages = 0
         self.rx_rejected = 0
         self.setpoints_rejected = 0
         self.handler_errors = 0
@@ -234,7 +233,6 @@ class VehicleEndpoint:
                        f"(total rejected {self.rx_rejected})")
         events: list[Event] = []
         for msg in msgs:
-            self.rx_messages += 1
             self._known[peer] = None
             self._known.move_to_end(peer)
             if len(self._known) > self.max_peers:

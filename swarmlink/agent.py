@@ -60,16 +60,17 @@ class AgentConfig:
     frame: LocalFrame  # scenario origin; alt0_m is the ground elevation AMSL
     areas: tuple[Area, ...]
     assignment: tuple[int, ...]  # area index of every unit of the swarm
+    # no defaults below: the scenario's are the only ones (swarm.agent_config passes every field)
+    output: str  # velocity | attitude | position
+    rate_hz: float
+    ref_speed_max_m_s: float
+    airspeed_m_s: float
+    peer_age_limit_s: float
+    own_stale_s: float
+    failsafe_s: float
+    freeze_alt_m: float | None
+    switch_quorum: float
     obstacles: tuple[Contour, ...] = ()
-    output: str = "position"  # velocity | attitude | position
-    rate_hz: float = 10.0
-    ref_speed_max_m_s: float = 8.0
-    airspeed_m_s: float = 10.0
-    peer_age_limit_s: float = 3.0
-    own_stale_s: float = 1.0
-    failsafe_s: float = 5.0
-    freeze_alt_m: float | None = None
-    switch_quorum: float = 1.0
 
     def __post_init__(self) -> None:
         n = len(self.assignment)

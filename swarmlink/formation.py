@@ -328,7 +328,8 @@ def check_step(params: FormationParams, dt_s: float) -> None:
 
 @dataclass
 class PeerTable:
-    """What each unit last heard of each other unit: position, time heard, and stage.
+    """What each unit last heard of each other unit: position and time heard (stages travel
+    separately: refsim's units read each other's true stage, agents their peers' HEARTBEATs).
 
     The agents' view of the swarm through a lossy network (§5; DESIGN "Radio and formation are one
     loop"); :meth:`view` turns it into the ``known``/``known_mask`` the controller takes.

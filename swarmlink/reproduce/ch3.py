@@ -72,13 +72,14 @@ def fig3_3(out: Path) -> Result:
     x = one.z[:, 0].real + 600
     zs = one.z[:, 0]
     n = shape.winding_number(zs)
+    p = params_3_3()
     draw_series(
         a0,
         x,
         np.c_[
-            np.abs(forces.attraction(zs, shape, 0.004, n)),
-            np.abs(forces.contour_repulsion(zs, shape, 4000, n)),
-            np.abs(forces.damping(one.v[:, 0], 9.0)),
+            np.abs(forces.attraction(zs, shape, p.k_A2, n)),
+            np.abs(forces.contour_repulsion(zs, shape, p.k_R2, n)),
+            np.abs(forces.damping(one.v[:, 0], p.k_F)),
         ],
         xlabel="travel along x [m]",
         ylabel="|force| [N]",
@@ -173,7 +174,7 @@ def fig3_10(out: Path) -> Result:
     shapes = {
         "add": shape_3_3(),
         "remove": shape_3_3(),
-        "shape": Contour.appendix_i(3, 1, 0.5, 110),
+        "shape": runs["shape"].config.events[0].contour,
     }
     texts, ok = [], True
     for ax, (k, r) in zip(axes, runs.items(), strict=True):

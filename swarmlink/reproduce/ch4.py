@@ -217,7 +217,8 @@ def sec4_5_2(out: Path) -> Result:
         )
 
     n2 = int(np.sum(np.asarray(cfg.assignment) == 1))
-    r_eq = analysis.stage1_cluster_radius(n2, 6e6, 0.0005, contours[1].length)
+    p2 = cfg.areas[1].params
+    r_eq = analysis.stage1_cluster_radius(n2, p2.k_M, p2.k_A1, contours[1].length)
     name = _deploy_figure(
         out,
         "sec4_5_2.png",
@@ -236,7 +237,8 @@ def sec4_5_2(out: Path) -> Result:
         tolerance="every unit inside its assigned area at touchdown, both areas switching",
         holds=bool(holds),
         why=f"with Table 4.3's k_A1 = 0.0005, shape 2's 20 units gather in a disc of ≈ {r_eq:.0f} m "
-        f"(F_A1 against k_M = 6e6) that never fits its {contours[1].r_c:.0f} m stage-1 circle, so shape 2 "
+        f"(F_A1 against k_M = {p2.k_M:g}) that never fits its {cfg.areas[1].circle[1]:.0f} m stage-1 "
+        "circle, so shape 2 "
         "never switches and its units land around the F_A1 equilibrium",
         figures=(name,),
     )
