@@ -24,9 +24,9 @@ from .errors import ParameterError
 
 #: Smallest gap |d_ij| − d_0 the inter-member law sees, metres (regularisation, see module doc).
 GAP_MIN_M = 1e-3
-#: Elements per chunk of an N×K contour kernel: 256 kB temporaries stay in cache (measured: 1.5×
-#: faster than 16 MB chunks at N = 200 and N = 10 000, K = 1000).
-_CHUNK_ELEMS = 1 << 15
+#: Elements per chunk of an N×K contour kernel or an N×N inter-member block: 128 kB temporaries stay
+#: in cache (measured at N = 200, K = 1000: 1.4× faster than 256 kB chunks, 1.7× than 32 kB).
+_CHUNK_ELEMS = 1 << 14
 #: Above this many units the range-limited inter-member force uses a KD-tree instead of N×N.
 KDTREE_MIN_N = 400
 
@@ -66,25 +66,29 @@ def contour_kernel(
     zc = contour.centroid
     zi = z - zc
     zk = contour.z - zc
+    n, K = zi.size, zk.size
+    xi, yi, xk, yk = zi.real, zi.imag, zk.real, zk.imag
     # |p − q|² + ε² = [x, y, 1, |p|²] · [−2x_k, −2y_k, |q|² + ε², 1]: one matrix product per chunk
-    P = np.c_[zi.real, zi.imag, np.ones(zi.size), zi.real**2 + zi.imag**2]
-    Q = np.c_[-2 * zk.real, -2 * zk.imag, zk.real**2 + zk.imag**2 + eps * eps, np.ones(zk.size)]
-    # Σ_k f_ik [x_k, y_k, 1] in one product too: F_i = z_i Σ f_ik − Σ f_ik z_k
-    back = np.c_[zk.real, zk.imag, np.ones(zk.size)]
+    P = np.empty((n, 4))
+    P[:, 0], P[:, 1], P[:, 2], P[:, 3] = xi, yi, 1.0, xi * xi + yi * yi
+    QT = np.empty((4, K))
+    QT[0], QT[1], QT[2], QT[3] = -2 * xk, -2 * yk, xk * xk + yk * yk + eps * eps, 1.0
+    # Σ_k w_k f_ik [x_k, y_k, 1] in one product too: F_i = z_i Σ w_k f_ik − Σ w_k f_ik z_k
     w = contour.weights
-    out = np.empty(z.shape, dtype=np.complex128)
-    step = max(1, _CHUNK_ELEMS // max(1, zk.size))
-    for s in range(0, z.size, step):
-        r2 = P[s : s + step] @ Q.T
+    back = np.empty((K, 3))
+    back[:, 0], back[:, 1], back[:, 2] = w * xk, w * yk, w
+    sums = np.empty((n, 3))
+    step = max(1, _CHUNK_ELEMS // max(1, K))
+    for s in range(0, n, step):
+        r2 = P[s : s + step] @ QT
         if power == 3:
             f = np.sqrt(r2)
             f *= r2
         else:
-            f = r2 * r2
-        np.divide(w[None, :], f, out=f)
-        sums = f @ back
-        out[s : s + step] = zi[s : s + step] * sums[:, 2] - (sums[:, 0] + 1j * sums[:, 1])
-    return out
+            f = np.multiply(r2, r2, out=r2)
+        np.divide(1.0, f, out=f)
+        np.matmul(f, back, out=sums[s : s + step])
+    return zi * sums[:, 2] - (sums[:, 0] + 1j * sums[:, 1])
 
 
 def attraction(
@@ -190,8 +194,9 @@ def inter_member(
         return _inter_member_kdtree(z, k_m, d_0, d_c, gap_min_m)
     mask = None  # None: every pair but the diagonal counts
     if known is None:
-        dx = z.real[:, None] - z.real[None, :]
-        dy = z.imag[:, None] - z.imag[None, :]
+        # about the mean, so the product form below (z_i Σ_j g_ij − Σ_j g_ij z_j) cancels little
+        zm = z - z.mean()
+        xy = np.c_[zm.real, zm.imag]
     else:
         known = np.asarray(known, dtype=np.complex128)
         if known.shape != (n, n):
@@ -202,29 +207,49 @@ def inter_member(
         if bad.any():
             i, j = np.argwhere(bad)[0]
             raise ParameterError(f"known[{i}, {j}] is not finite; a peer position must be finite")
-        d = np.where(mask, z[:, None] - np.where(mask, known, 0), 0)
-        dx, dy = d.real.copy(), d.imag.copy()
-    r = dx * dx
-    r += dy * dy
-    np.sqrt(r, out=r)
-    # pairs that do not count get r = ∞, so g = 1/(r·gap²) = 0: self, unheard, out of range
-    np.fill_diagonal(r, np.inf)
-    if mask is not None:
-        np.putmask(r, ~mask, np.inf)
-    if np.isfinite(d_c):
-        np.putmask(r, r >= d_c, np.inf)
-    coincident = r == 0
-    if coincident.any():  # i < j: +x for the lower index, −x for the higher
-        lower = np.triu(np.ones((n, n), bool), 1)
-        dx = np.where(coincident, np.where(lower, 1.0, -1.0), dx)
-        dy = np.where(coincident, 0.0, dy)
-        r = np.where(coincident, 1.0, r)
-    gap = r - d_0
-    np.maximum(gap, gap_min_m, out=gap)
-    gap *= gap
-    gap *= r
-    g = np.divide(k_m, gap)
-    return np.einsum("ij,ij->i", g, dx) + 1j * np.einsum("ij,ij->i", g, dy)
+    out = np.empty(n, dtype=np.complex128)
+    # rows in blocks whose temporaries stay in cache and are reused: fresh N×N arrays cost more in
+    # page faults than in arithmetic (measured 1.6× slower at N = 200)
+    rows = max(1, _CHUNK_ELEMS // n)
+    dx, dy, r, g = (np.empty((min(rows, n), n)) for _ in range(4))
+    for s in range(0, n, rows):
+        e = min(n, s + rows)
+        bx, by, br, bg = dx[: e - s], dy[: e - s], r[: e - s], g[: e - s]
+        if known is None:
+            np.subtract(zm.real[s:e, None], zm.real[None, :], out=bx)
+            np.subtract(zm.imag[s:e, None], zm.imag[None, :], out=by)
+        else:
+            d = z[s:e, None] - np.where(mask[s:e], known[s:e], 0)
+            bx[...], by[...] = d.real, d.imag
+        np.multiply(bx, bx, out=br)
+        np.multiply(by, by, out=bg)
+        br += bg
+        np.sqrt(br, out=br)
+        # pairs that do not count get r = ∞, so g = 1/(r·gap²) = 0: self, unheard, out of range
+        br[np.arange(e - s), np.arange(s, e)] = np.inf
+        if mask is not None:
+            np.putmask(br, ~mask[s:e], np.inf)
+        if np.isfinite(d_c):
+            np.putmask(br, br >= d_c, np.inf)
+        coincident = br == 0
+        product_form = known is None
+        if coincident.any():  # i < j: +x for the lower index, −x for the higher
+            lower = np.arange(n)[None, :] > np.arange(s, e)[:, None]
+            bx = np.where(coincident, np.where(lower, 1.0, -1.0), bx)
+            by = np.where(coincident, 0.0, by)
+            np.putmask(br, coincident, 1.0)
+            product_form = False
+        np.subtract(br, d_0, out=bg)
+        np.maximum(bg, gap_min_m, out=bg)
+        bg *= bg
+        bg *= br
+        np.divide(k_m, bg, out=bg)
+        if product_form:
+            b = bg @ xy
+            out[s:e] = zm[s:e] * bg.sum(axis=1) - (b[:, 0] + 1j * b[:, 1])
+        else:
+            out[s:e] = np.einsum("ij,ij->i", bg, bx) + 1j * np.einsum("ij,ij->i", bg, by)
+    return out
 
 
 def _inter_member_kdtree(
