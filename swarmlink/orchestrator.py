@@ -63,9 +63,7 @@ def release_altitude_bound_m(scn: Scenario) -> float:
         t_m = max(
             b.corrected_s, float(np.max(np.abs(zz - centre)) - r) / scn.controller.ref_speed_max_m_s
         )
-        worst = max(
-            worst, analysis.release_altitude_glider(t_m, sink)
-        )
+        worst = max(worst, analysis.release_altitude_glider(t_m, sink))
     return worst
 
 
@@ -315,13 +313,15 @@ def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) ->
 
 def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> str:
     m = result["metrics"]
+    bound = m["release_altitude_bound_m"]
+    bound_text = f"{bound} m" if bound is not None else "none (README: release_altitude_bound_m)"
     lines = [
         f"swarmlink run: {scn.name} ({mode} mode, seed {scn.seed}) -> {out_dir}",
         f"  units: {scn.n_units} released, {m['units_deployed']} deployed, {m['units_lost']} lost",
         f"  inside fraction {m['inside_fraction']}, min separation {m['min_separation_m']} m "
         f"(d_0 {scn.controller.d_0_m} m), hex ratio {m['hex_ratio']}, coverage {m['coverage_fraction']}",
         f"  stage switch at t = {m['stage_switch_t_s']} s, {m['stage_switch_alt_m']} m up; release bound "
-        f"{m['release_altitude_bound_m']} m (released at {scn.units.alt_m} m)",
+        f"{bound_text} (released at {scn.units.alt_m} m)",
         f"  radio: packet delivery {m['packet_delivery_ratio']} ({m['packets_delivered']} relayed, "
         f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
         f"  sim time {m['duration_s']} s; files: outcome.json tracks plot.png flight.tlog can.blf",
