@@ -15,7 +15,7 @@ import can
 import numpy as np
 
 from firmware_sim import cc2420
-from firmware_sim.medium import Medium
+from firmware_sim.medium import Evaluation, Medium
 from swarmlink.can import BROADCAST, MEDIUM_NODE_ID, Frame, decode, encode
 from swarmlink.errors import ParameterError, ProtocolError
 
@@ -48,6 +48,9 @@ class Air:
         self.tx_dbm = np.full(len(node_ids), np.nan)  # NaN: not heard yet
         self.bad_frame_count = 0
         self._last_s: float | None = None
+        # the channel at this instant, kept until time, a position or a power moves: one packet's
+        # N−1 ACKs then cost one evaluation, not N−1 (each link's entry is still read only once)
+        self._ev: Evaluation | None = None
 
     def __repr__(self) -> str:
         return f"Air(nodes={self.node_ids})"
@@ -79,9 +82,14 @@ class Air:
                 self.bad_frame_count += 1
                 return []
             receivers = [self.index[dest]]
-        self.tx_dbm[i] = float(f["tx_dbm"])
+        tx = float(f["tx_dbm"])
+        if tx != self.tx_dbm[i]:  # NaN (not heard yet) never equals
+            self.tx_dbm[i] = tx
+            self._ev = None
         self._advance(now_s)
-        ev = self.medium.evaluate(self.positions_m, self.tx_dbm)
+        if self._ev is None:
+            self._ev = self.medium.evaluate(self.positions_m, self.tx_dbm)
+        ev = self._ev
         kind = "data" if f.name == "RADIO_TX" else "ack"
         out = []
         for j in receivers:
@@ -108,6 +116,7 @@ class Air:
             self.medium.advance(now_s - self._last_s)
         if self._last_s is None or now_s > self._last_s:
             self._last_s = now_s
+            self._ev = None
             if self.motion is not None:
                 self.positions_m = np.asarray(self.motion(now_s), dtype=float)
 
@@ -117,4 +126,5 @@ class Air:
             return []
         xyz = [float(f["x_m"]), float(f["y_m"]), float(f["z_m"])]
         self.positions_m[i] = xyz[: self.positions_m.shape[1]]
+        self._ev = None
         return []

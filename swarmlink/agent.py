@@ -581,7 +581,7 @@ def main(argv: list[str] | None = None) -> int:
         scn = scenario_from(args)
         agent = Agent(agent_config(scn, args.unit, scn.formation_areas()))
         veh, swarm_udp = UdpTransport(), UdpTransport()
-        bus = open_bus(args.bus) if args.bus else None
+        bus = open_bus(args.bus, receive=()) if args.bus else None  # it only sends
     except (SwarmlinkError, ValueError, OSError) as err:
         print(f"swarmlink-agent: {err}", file=sys.stderr)
         return 2
@@ -600,7 +600,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"swarmlink-agent unit={args.unit} sysid={agent.cfg.system_id}", flush=True)
     try:
         while not should_stop():
-            wait_s = max(0.0, (next_tick - clock()) / scn.speedup)
+            # until the vehicle's first fix there is no clock to tick on: block, do not spin
+            wait_s = 0.05 if agent.own is None else max(0.0, (next_tick - clock()) / scn.speedup)
             for key, _ in sel.select(timeout=min(wait_s, 0.05)):
                 t = veh if key.data == "vehicle" else swarm_udp
                 while (got := t.recv(timeout_s=0)) is not None:

@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         scn = scenario_from(args)
         hub = SwarmHub(hub_config(scn))
         udp = UdpTransport("127.0.0.1", args.port)
-        bus = open_bus(args.bus)
+        bus = open_bus(args.bus, receive=("RADIO_RSSI",))
     except (SwarmlinkError, ValueError, OSError) as err:
         print(f"swarmlink-hub: {err}", file=sys.stderr)
         return 2

@@ -32,7 +32,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         scn = scenario_from(args)
         router = Router([*radio_nodes(scn), air(scn)])
-        bus = open_bus(args.bus)
+        bus = open_bus(args.bus, receive=("RADIO_POSITION", "RADIO_CONFIG"))
     except (SwarmlinkError, ValueError, OSError) as err:
         print(f"swarmlink-radiohost: {err}", file=sys.stderr)
         return 2

@@ -101,6 +101,31 @@ def test_bus_server_carries_frames_between_processes(bus_spec: str) -> None:
         b.shutdown()
 
 
+def test_receive_filters_are_applied_by_the_server(bus_spec: str) -> None:
+    """A client that names its frames gets only those, from any node; ``()`` gets none."""
+    tx = open_bus(bus_spec)
+    rssi_only = open_bus(bus_spec, receive=("RADIO_RSSI",))
+    nothing = open_bus(bus_spec, receive=())
+    everything = open_bus(bus_spec)
+    try:
+        for k in range(20):
+            tx.send(encode("RADIO_TX", 4, seq=k, pa_level=3, law="fixed", dest=0, tx_dbm=-25.0))
+            tx.send(encode("RADIO_RSSI", 127, receiver=5, transmitter=4, seq=k, kind="data",
+                           delivered="delivered", lqi=100, rssi_dbm=-60.0, cir_db=10.0))
+        all_names = []
+        while len(all_names) < 40 and (m := everything.recv(timeout=10.0)) is not None:
+            all_names.append(decode(m).name)
+        assert all_names.count("RADIO_TX") == all_names.count("RADIO_RSSI") == 20
+        got = []
+        while (m := rssi_only.recv(timeout=0.5)) is not None:
+            got.append((decode(m).name, decode(m)["seq"]))
+        assert got == [("RADIO_RSSI", k) for k in range(20)]
+        assert nothing.recv(timeout=0.5) is None
+    finally:
+        for b in (tx, rssi_only, nothing, everything):
+            b.shutdown()
+
+
 def test_static_server_rss_settles_within_2_db_of_r_t(spawn: Spawn, bus_spec: str) -> None:
     watch = open_bus(bus_spec)  # before the radios start, so it sees their first exchanges
     _table_5_3(spawn, bus_spec, duration_s=40.0)

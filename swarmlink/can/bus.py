@@ -16,11 +16,15 @@ bus, so every client sees every other client's frames and never its own, as on a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import can
 from can_remote import RemoteServer
 from can_remote.websocket import WebsocketClosed
 
 from swarmlink.errors import ParameterError
+
+from . import NODE_ID_MASK, frame_id
 
 INTERFACES = ("virtual", "remote", "socketcan")
 SERVER_CHANNEL = "swarmlink"  # the server-side virtual channel every remote client joins
@@ -41,13 +45,33 @@ def parse_spec(spec: str) -> tuple[str, str]:
     return interface, channel
 
 
-def open_bus(spec: str) -> can.BusABC:
-    """Open the python-can bus named by ``spec`` (see the module docstring)."""
+def open_bus(spec: str, receive: Sequence[str] | None = None) -> can.BusABC:
+    """Open the python-can bus named by ``spec`` (see the module docstring).
+
+    ``receive`` names the DBC frames this client reads (any source node); ``()`` reads none and
+    None everything. They become python-can ``can_filters``, which a remote client hands to the
+    server, so frames nobody asked for never cross the socket: with N radios the mesh sends ~3N
+    frames per packet, and fanning all of them out to N agents that only send was most of the
+    server's load.
+    """
     interface, channel = parse_spec(spec)
+    filters = None if receive is None else receive_filters(receive)
     try:
-        return can.Bus(interface=interface, channel=channel)
+        return can.Bus(interface=interface, channel=channel, can_filters=filters)
     except (OSError, can.CanError) as err:
         raise can.CanInitializationError(f"bus {spec!r}: cannot open: {err}") from err
+
+
+def receive_filters(names: Sequence[str]) -> list[dict[str, int | bool]]:
+    """python-can filters that pass DBC frames ``names`` from every node and nothing else."""
+    type_mask = 0x1FFFFFFF & ~NODE_ID_MASK
+    if not names:  # node ID 0 is reserved, so this matches no frame that can be sent
+        return [{"can_id": frame_id("RADIO_CONFIG", 1) & type_mask, "can_mask": 0x1FFFFFFF,
+                 "extended": True}]
+    return [
+        {"can_id": frame_id(n, 1) & type_mask, "can_mask": type_mask, "extended": True}
+        for n in names
+    ]
 
 
 def make_server(host: str = LOOPBACK, port: int = 0) -> RemoteServer:
