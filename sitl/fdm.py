@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import jsbsim
 import numpy as np
-import pymap3d
 
 from sitl.autopilot import AircraftState, Autopilot, Controls, Envelope
 from sitl.vehicle import VehicleTelemetry
 from swarmlink.errors import ParameterError
+from swarmlink.geo import LocalFrame
 
 FT_M = 0.3048  # international foot, m (exact)
 KT_M_S = 1852.0 / 3600.0  # knot, m/s (exact)
@@ -139,6 +139,7 @@ class Glider:
             raise ParameterError(f"JSBSim rejected the initial conditions {init!r}")
         self.fdm = fdm
         self.home = (init.lat_deg, init.lon_deg, init.terrain_alt_m)
+        self.home_frame = LocalFrame(*self.home)  # the autopilot's local north/east metres
         self.autopilot = autopilot or Autopilot(envelope_for(aircraft, fdm))
         self.control_divisor = control_divisor
         self.ticks = 0
@@ -156,9 +157,8 @@ class Glider:
 
     def aircraft_state(self) -> AircraftState:
         f = self.fdm
-        n, e, _ = pymap3d.geodetic2ned(
-            f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-meters"],
-            *self.home,
+        e, n, _ = self.home_frame.to_local(
+            f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-meters"]
         )
         return AircraftState(
             north_m=float(n),

@@ -29,8 +29,6 @@ from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
 
-import pymap3d
-
 from sitl.autopilot import (
     SPEED_MAX_M_S,
     AircraftState,
@@ -42,6 +40,7 @@ from sitl.autopilot import (
     check_setpoint,
 )
 from swarmlink.errors import ParameterError
+from swarmlink.geo import LocalFrame
 from swarmlink.mavlink.codec import DatagramParser, Encoder, mavlink
 
 log = logging.getLogger(__name__)
@@ -193,6 +192,7 @@ class VehicleEndpoint:
         self.system_id = system_id
         self.component_id = component_id
         self.home = home  # lat_deg, lon_deg, alt_m AMSL (the ground under the release point)
+        self.home_frame = LocalFrame(*home)
         self.unix_epoch_s = unix_epoch_s  # SYSTEM_TIME = epoch + sim time (0 keeps fast mode pure)
         self.max_peers = max_peers
         self.params = {name: spec.default for name, spec in PARAMS.items()}
@@ -307,7 +307,7 @@ class VehicleEndpoint:
         if not msg.type_mask & _POS_XY_IGNORE:
             if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
                 return f"lat/lon {lat}, {lon} out of range"
-            n, e, _ = pymap3d.geodetic2ned(lat, lon, self.home[2], *self.home)
+            e, n, _ = self.home_frame.to_local(lat, lon, self.home[2])
             ne = (float(n), float(e))
         return self._from_mask(msg.type_mask, ne, (msg.vx, msg.vy))
 

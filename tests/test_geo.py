@@ -23,3 +23,23 @@ def test_round_trip_and_scale():
 def test_bad_origin():
     with pytest.raises(ValueError, match="lat0_deg=91"):
         LocalFrame(91.0, 0.0)
+
+
+@pytest.mark.parametrize(("radius_m", "tol_m"), [(10e3, 1e-6), (50e3, 2e-3)])
+def test_agrees_with_pymap3d_both_ways(radius_m: float, tol_m: float) -> None:
+    """Our cached rotation and Newton inverse against pymap3d's own geodetic2enu / enu2geodetic;
+    tol_m is what three Newton steps reach at that distance (docstring of to_geodetic)."""
+    import pymap3d
+
+    f = LocalFrame(47.3977, 8.5456, 488.0)
+    rng = np.random.default_rng(5)
+    e, n = rng.uniform(-radius_m, radius_m, (2, 500))
+    u = rng.uniform(-50.0, 3000.0, 500)
+    lat, lon, alt = pymap3d.enu2geodetic(e, n, u, f.lat0_deg, f.lon0_deg, f.alt0_m)
+    got = f.to_local(lat, lon, alt)
+    want = pymap3d.geodetic2enu(lat, lon, alt, f.lat0_deg, f.lon0_deg, f.alt0_m)
+    assert np.max(np.abs(np.subtract(got, want))) < 1e-8
+    back = pymap3d.geodetic2ecef(*f.to_geodetic(e, n, u))
+    assert np.max(np.abs(np.subtract(back, pymap3d.geodetic2ecef(lat, lon, alt)))) < tol_m
+    lat1, lon1, alt1 = f.to_geodetic(100.0, -200.0, 5.0)  # scalars stay scalars
+    assert np.ndim(lat1) == 0 and np.ndim(alt1) == 0
