@@ -16,7 +16,8 @@ from typing import Protocol
 
 import can
 
-from swarmlink.errors import ParameterError
+from swarmlink.can import BROADCAST, addressee, decode
+from swarmlink.errors import ParameterError, ProtocolError
 
 log = logging.getLogger(__name__)
 
@@ -24,18 +25,45 @@ MAX_FRAMES_PER_EVENT = 1_000_000  # a guard against a feedback loop between endp
 
 
 class Endpoint(Protocol):
+    """A bus participant. One with a ``node_id`` attribute (a radio) declares that it acts only on
+    frames addressed to it or to every node (:func:`swarmlink.can.addressee`); one without (the
+    medium) sees every frame."""
+
     def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]: ...
 
     def tick(self, now_s: float) -> list[can.Message]: ...
 
 
 class Router:
-    """Local bus between endpoints; :meth:`receive`/:meth:`tick` return frames for the wire."""
+    """Local bus between endpoints; :meth:`receive`/:meth:`tick` return frames for the wire.
+
+    A frame addressed to one node goes to that node and to the endpoints without a node ID only:
+    the mesh's RSSI and ACK frames are each for one radio, so a packet among N radios costs O(N)
+    deliveries instead of O(N²) (the others would decode it and drop it).
+    """
 
     def __init__(self, endpoints: Sequence[Endpoint], tap: Callable[[can.Message], None] | None = None):
         self.endpoints = list(endpoints)
         self.tap = tap  # sees every frame the endpoints send (recording, plots)
         self.error_count = 0
+        self._everyone = list(range(len(self.endpoints)))
+        self._listen_all: list[int] = []
+        self._by_node: dict[int, list[int]] = {}
+        for k, ep in enumerate(self.endpoints):
+            nid = getattr(ep, "node_id", None)
+            if nid is None:
+                self._listen_all.append(k)
+            else:
+                self._by_node.setdefault(int(nid), []).append(k)
+
+    def _targets(self, msg: can.Message) -> list[int]:
+        try:
+            to = addressee(decode(msg))
+        except ProtocolError:
+            return self._everyone  # each endpoint counts the bad frame itself
+        if to == BROADCAST:
+            return self._everyone
+        return sorted(self._listen_all + self._by_node.get(to, []))
 
     def tick(self, now_s: float) -> list[can.Message]:
         out: list[can.Message] = []
@@ -61,9 +89,10 @@ class Router:
             n += 1
             if n > MAX_FRAMES_PER_EVENT:
                 raise ParameterError("router: endpoints keep answering each other (feedback loop)")
-            for j, ep in enumerate(self.endpoints):
+            for j in self._targets(msg):
                 if j == k:
                     continue
+                ep = self.endpoints[j]
                 try:
                     queue.extend((j, r) for r in ep.on_frame(msg, now_s))
                 except Exception:  # a networked process never dies on a frame: log, count, go on

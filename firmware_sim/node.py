@@ -113,6 +113,11 @@ class RadioNode:
         c = self.config
         return f"RadioNode({c.node_id}, {c.role}, {c.law}, pa_level={self.pa_level})"
 
+    @property
+    def node_id(self) -> int:
+        """This radio's CAN node ID; it acts only on frames addressed to it or to every node."""
+        return self.config.node_id
+
     # --- configuration ------------------------------------------------------------------------
     def _reconfigure(self, config: NodeConfig) -> None:
         self.config = config

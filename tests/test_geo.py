@@ -41,5 +41,4 @@ def test_agrees_with_pymap3d_both_ways(radius_m: float, tol_m: float) -> None:
     assert np.max(np.abs(np.subtract(got, want))) < 1e-8
     back = pymap3d.geodetic2ecef(*f.to_geodetic(e, n, u))
     assert np.max(np.abs(np.subtract(back, pymap3d.geodetic2ecef(lat, lon, alt)))) < tol_m
-    lat1, lon1, alt1 = f.to_geodetic(100.0, -200.0, 5.0)  # scalars stay scalars
-    assert np.ndim(lat1) == 0 and np.ndim(alt1) == 0
+    assert all(np.ndim(v) == 0 for v in f.to_geodetic(100.0, -200.0, 5.0))  # scalars stay so

@@ -121,3 +121,36 @@ def test_config_checked_once() -> None:
         NodeConfig(node_id=126, server_id=2)
     with pytest.raises(ParameterError, match="server runs law fixed"):
         NodeConfig(node_id=6, role="server", law="direct")
+
+
+class _Spy:
+    """An endpoint that records what the router hands it; ``node_id`` None = sees everything."""
+
+    def __init__(self, node_id: int | None) -> None:
+        if node_id is not None:
+            self.node_id = node_id
+        self.seen: list[str] = []
+
+    def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]:
+        try:
+            self.seen.append(decode(msg).name)
+        except Exception:
+            self.seen.append("bad")
+        return []
+
+    def tick(self, now_s: float) -> list[can.Message]:
+        return []
+
+
+def test_router_hands_a_radio_only_frames_for_it_or_for_all() -> None:
+    medium, three, four = _Spy(None), _Spy(3), _Spy(4)
+    router = Router([medium, three, four])
+    rssi = dict(transmitter=5, seq=1, kind="data", delivered="delivered", lqi=90,
+                rssi_dbm=-60.0, cir_db=9.0)
+    router.receive(encode("RADIO_RSSI", 127, receiver=3, **rssi), 0.0)
+    router.receive(encode("RADIO_ACK", 9, dest=4, seq=1, rssi_dbm=-60.0, tx_dbm=0.0, lqi=90), 0.0)
+    router.receive(encode("RADIO_TX", 9, seq=2, pa_level=31, law="fixed", dest=0, tx_dbm=0.0), 0.0)
+    router.receive(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"x"), 0.0)
+    assert medium.seen == ["RADIO_RSSI", "RADIO_ACK", "RADIO_TX", "bad"]
+    assert three.seen == ["RADIO_RSSI", "RADIO_TX", "bad"]  # its RSSI, the broadcast, the garbage
+    assert four.seen == ["RADIO_ACK", "RADIO_TX", "bad"]

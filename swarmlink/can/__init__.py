@@ -29,6 +29,8 @@ MAX_RADIO_NODE_ID = 125  # radios use 1..125
 TOOL_NODE_ID = 126  # an orchestrator or a tool sending RADIO_CONFIG
 MEDIUM_NODE_ID = 127  # the RF medium, source of every RADIO_RSSI
 BROADCAST = 0  # dest / target 0 means every node
+#: The signal naming the one node a frame is for (BROADCAST: every node); other frames are for all
+ADDRESSEE = {"RADIO_TX": "dest", "RADIO_ACK": "dest", "RADIO_RSSI": "receiver", "RADIO_CONFIG": "target"}
 
 
 def dbc_path() -> str:
@@ -69,6 +71,12 @@ class Frame:
 
     def __getitem__(self, key: str) -> float | int | str:
         return self.signals[key]
+
+
+def addressee(f: Frame) -> int:
+    """The node a decoded frame is for, or BROADCAST (the DBC's dest/receiver/target signal)."""
+    signal = ADDRESSEE.get(f.name)
+    return BROADCAST if signal is None else int(f[signal])
 
 
 def frame_id(name: str, node_id: int) -> int:
