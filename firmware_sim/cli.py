@@ -21,7 +21,6 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 
-import can
 import numpy as np
 
 from firmware_sim import table53
@@ -30,7 +29,7 @@ from firmware_sim.loop import Router, serve
 from firmware_sim.medium import Medium
 from firmware_sim.node import DEFAULT_LAW, ROLES, NodeConfig, RadioNode
 from swarmlink.can import MAX_RADIO_NODE_ID
-from swarmlink.can.bus import LOOPBACK, TRANSPORT_ERRORS, make_server, open_bus
+from swarmlink.can.bus import LOOPBACK, TRANSPORT_ERRORS, make_server, open_bus, shutdown
 from swarmlink.can.record import record
 from swarmlink.errors import ParameterError
 from swarmlink.power import LAWS
@@ -195,11 +194,7 @@ def _run(args: argparse.Namespace, stop: list[bool]) -> int:
         log.error("bus %s lost: %s: %s", args.bus, type(err).__name__, err)
         return 1
     finally:
-        try:
-            bus.shutdown()
-        except TRANSPORT_ERRORS as err:
-            log.debug("bus %s: shutdown after loss: %s", args.bus, err)
-            can.BusABC.shutdown(bus)  # mark it shut, or its __del__ retries on a dead socket
+        shutdown(bus)
 
 
 if __name__ == "__main__":

@@ -551,7 +551,7 @@ def main(argv: list[str] | None = None) -> int:
     import selectors
     import sys
 
-    from .can.bus import open_bus
+    from .can.bus import open_bus, shutdown
     from .errors import SwarmlinkError
     from .mavlink.transport import UdpTransport
     from .procutil import add_scenario_args, scenario_from, stop_flag
@@ -626,6 +626,7 @@ def main(argv: list[str] | None = None) -> int:
                         bus.send(m)
                     except Exception as err:  # a dead bus must not stop the controller
                         print(f"swarmlink-agent: CAN send failed: {err}", file=sys.stderr)
+                        shutdown(bus)
                         bus = None
                         break
             if writer and out.record is not None:
@@ -634,7 +635,7 @@ def main(argv: list[str] | None = None) -> int:
         if tracks:
             tracks.close()
         if bus is not None:
-            bus.shutdown()
+            shutdown(bus)
         veh.close()
         swarm_udp.close()
     return 0

@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     import json
     import sys
 
-    from .can.bus import open_bus
+    from .can.bus import TRANSPORT_ERRORS, open_bus, shutdown
     from .errors import SwarmlinkError
     from .mavlink.transport import UdpTransport
     from .procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
@@ -177,8 +177,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"swarmlink-hub udp={host}:{port}", flush=True)
     try:
         while not should_stop():
-            while (frame := bus.recv(timeout=0)) is not None:
-                hub.on_can(frame, clock())
+            try:
+                while bus is not None and (frame := bus.recv(timeout=0)) is not None:
+                    hub.on_can(frame, clock())
+            except TRANSPORT_ERRORS as err:  # no more RF verdicts: links age out, relaying goes on
+                print(f"swarmlink-hub: bus {args.bus} lost: {type(err).__name__}: {err}",
+                      file=sys.stderr)
+                shutdown(bus)
+                bus = None
             got = udp.recv(timeout_s=0.01)
             if got is None:
                 continue
@@ -202,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
                 },
                 fh,
             )
-        bus.shutdown()
+        if bus is not None:
+            shutdown(bus)
         udp.close()
     return 0
 

@@ -27,7 +27,7 @@ from sitl.fdm import InitialState
 from sitl.vehicle import MAV_CMD_SIM_STEP
 
 from .agent import read_track
-from .can.bus import open_bus, remote_spec
+from .can.bus import TRANSPORT_ERRORS, open_bus, remote_spec, shutdown
 from .errors import SwarmlinkError
 from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
@@ -230,8 +230,14 @@ def run_sitl(
                 if unit is not None:
                     rec.vehicle(unit, data, t_sim, stamp_s=time.time())
                 got = listener.recv(timeout_s=0)
-            while (frame := bus.recv(timeout=0)) is not None:
-                rec.can(frame)
+            try:
+                while bus is not None and (frame := bus.recv(timeout=0)) is not None:
+                    rec.can(frame)
+            except TRANSPORT_ERRORS as err:  # the bus server died: the run goes on without CAN
+                sup.events.append({"t_s": round(t_sim, 3), "process": "canbus",
+                                   "event": f"bus lost: {type(err).__name__}: {err}"})
+                shutdown(bus)
+                bus = None
             for unit, t_kill in list(kill_sitl_at.items()):
                 if t_sim >= t_kill:
                     victim = next(c for c in sup.children if c.name == f"sitl-{unit + 1}")
@@ -251,7 +257,7 @@ def run_sitl(
     finally:
         bar.close()
         if bus is not None:
-            bus.shutdown()
+            shutdown(bus)
         sup.stop_all()
         listener.close()
         rec.close()

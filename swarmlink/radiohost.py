@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 from firmware_sim.loop import Router, serve
 
-from .can.bus import open_bus
+from .can.bus import TRANSPORT_ERRORS, open_bus, shutdown
 from .errors import SwarmlinkError
 from .procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
 from .swarm import air, radio_nodes
@@ -40,8 +40,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("ready", flush=True)
     try:
         serve(router, bus, clock=sim_clock(scn.speedup), should_stop=should_stop, tick_s=0.05)
+    except TRANSPORT_ERRORS as err:  # the bus server died: nothing left to serve
+        print(f"swarmlink-radiohost: bus {args.bus} lost: {type(err).__name__}: {err}",
+              file=sys.stderr)
+        return 1
     finally:
-        bus.shutdown()
+        shutdown(bus)
     return 0
 
 

@@ -299,3 +299,39 @@ def test_a_dead_bus_server_ends_a_node_process_with_a_clear_error(
     assert node.stderr is not None
     err = node.stderr.read()
     assert f"bus {spec} lost" in err and "Traceback" not in err
+
+
+def test_radio_host_and_hub_outlive_a_dead_bus_server_with_a_clear_error(
+    bus_server: tuple[subprocess.Popen[str], str], tmp_path
+) -> None:
+    """The radio host has nothing left to do and exits 1; the hub keeps relaying (its links age
+    out) and still writes its counters; neither prints a traceback."""
+    server, spec = bus_server
+    common = ("--scenario", "default", "--units", "3", "--bus", spec)
+    counters = tmp_path / "hub.json"
+    procs = [
+        subprocess.Popen([sys.executable, "-m", "swarmlink.radiohost", *common],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+        subprocess.Popen([sys.executable, "-m", "swarmlink.hub", *common, "--counters",
+                          str(counters)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+    ]
+    try:
+        assert _first_line(procs[0], STARTUP_S) == "ready"
+        assert _first_line(procs[1], STARTUP_S).startswith("swarmlink-hub udp=127.0.0.1:")
+        server.kill()
+        server.wait(10)
+        radiohost, hub = procs
+        assert radiohost.wait(30) == 1
+        time.sleep(1.0)
+        assert hub.poll() is None  # still serving the agents
+        hub.terminate()
+        assert hub.wait(30) == 0
+        errs = [p.stderr.read() for p in procs if p.stderr is not None]
+        assert f"bus {spec} lost" in errs[0] and f"bus {spec} lost" in errs[1]
+        assert all("Traceback" not in e for e in errs)
+        assert counters.exists()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait(10)

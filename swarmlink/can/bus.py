@@ -62,6 +62,14 @@ def open_bus(spec: str, receive: Sequence[str] | None = None) -> can.BusABC:
         raise can.CanInitializationError(f"bus {spec!r}: cannot open: {err}") from err
 
 
+def shutdown(bus: can.BusABC) -> None:
+    """Close a bus whose server may be gone: a dead socket is not an error at shutdown."""
+    try:
+        bus.shutdown()
+    except TRANSPORT_ERRORS:
+        can.BusABC.shutdown(bus)  # mark it shut, or its __del__ retries on the dead socket
+
+
 def receive_filters(names: Sequence[str]) -> list[dict[str, int | bool]]:
     """python-can filters that pass DBC frames ``names`` from every node and nothing else."""
     type_mask = 0x1FFFFFFF & ~NODE_ID_MASK
