@@ -22,6 +22,7 @@ from swarmlink.errors import ParameterError, ProtocolError
 log = logging.getLogger(__name__)
 
 MAX_FRAMES_PER_EVENT = 1_000_000  # a guard against a feedback loop between endpoints
+MAX_DRAIN = 200  # frames read from the bus in a row before the endpoints get their tick
 
 
 class Endpoint(Protocol):
@@ -121,20 +122,35 @@ def serve(
     duration_s: float | None = None,
     tick_s: float = 0.005,
     should_stop: Callable[[], bool] = lambda: False,
+    record: Callable[[can.Message], None] | None = None,
 ) -> None:
-    """Run the router on a python-can bus with ``clock`` until duration_s passes or should_stop()."""
+    """Run the router on a python-can bus with ``clock`` until duration_s passes or should_stop().
+
+    ``record`` sees every frame read from the bus and every frame sent to it, in that order.
+    """
     start = clock()
     next_tick = start
-    while not should_stop() and (duration_s is None or clock() - start < duration_s):
-        msg = bus.recv(timeout=max(0.0, next_tick - clock()))
-        now = clock()
-        out = router.receive(msg, now) if msg is not None else []
-        if now >= next_tick:
-            out.extend(router.tick(now))
-            next_tick = max(next_tick + tick_s, now)
-        for m in out:
+
+    def send(frames: list[can.Message]) -> None:
+        for m in frames:
+            if record is not None:
+                record(m)
             try:
                 bus.send(m)
             except can.CanError as err:
                 router.error_count += 1
                 log.warning("bus send failed for 0x%08X: %s", m.arbitration_id, err)
+
+    while not should_stop() and (duration_s is None or clock() - start < duration_s):
+        msg = bus.recv(timeout=max(0.0, next_tick - clock()))
+        drained = 0
+        while msg is not None:  # everything waiting, not one frame per tick (it would pile up)
+            if record is not None:
+                record(msg)
+            send(router.receive(msg, clock()))
+            drained += 1
+            msg = bus.recv(timeout=0.0) if drained < MAX_DRAIN else None
+        now = clock()
+        if now >= next_tick:
+            send(router.tick(now))
+            next_tick = max(next_tick + tick_s, now)

@@ -149,7 +149,7 @@ def outcome(
     m["duration_s"] = _r(duration_s, 3)
     m["packet_delivery_ratio"] = _r(delivery_ratio(hub_delivered, hub_dropped))
     m["packets_delivered"], m["packets_dropped"] = int(hub_delivered.sum()), int(hub_dropped.sum())
-    m["radio_energy_mJ"] = _r(float(rec.energy_mJ.sum()), 3)
+    m["radio_energy_mJ"] = _r(float(rec.can_log.energy_mJ.sum()), 3)
     return {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
 
 

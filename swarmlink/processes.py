@@ -1,12 +1,13 @@
 """sitl mode: every part of the scenario as a real process on 127.0.0.1, supervised.
 
 Started in order, each printing its address on its first stdout line: the CAN bus server
-(``swarmlink-radio bus``), the radio host (``python -m swarmlink.radiohost``: the MicaZ firmware of
-every unit and the RF medium), the swarm hub (``python -m swarmlink.hub``), N ``swarmlink-sitl``
-(``--instance i``, OS-chosen ports, streaming to this process with ``--out``) and N
-``swarmlink-agent``. This process records the vehicles' MAVLink (tlog) and the CAN bus (BLF),
-shows progress, and stops when every unit has landed or is lost, or at the time limit. A child that
-dies is recorded and the run goes on; on exit (or Ctrl-C) every child is stopped.
+(``swarmlink-radio bus``), the swarm hub (``python -m swarmlink.hub``), N ``swarmlink-sitl``
+(``--instance i``, OS-chosen ports, streaming to this process with ``--out``), N
+``swarmlink-agent``, and last the radio host (``python -m swarmlink.radiohost``: the MicaZ firmware
+of every unit and the RF medium), so its clock starts with the vehicles' sim time. This process
+records the vehicles' MAVLink (tlog); the radio host writes the CAN log (BLF) at the source. It shows
+progress and stops when every unit has landed or is lost, or at the time limit. A child that dies
+is recorded and the run goes on; on exit (or Ctrl-C) every child is stopped.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from sitl.fdm import InitialState
 from sitl.vehicle import MAV_CMD_SIM_STEP
 
 from .agent import read_track
-from .can.bus import TRANSPORT_ERRORS, open_bus, remote_spec, shutdown
+from .can.bus import remote_spec
 from .errors import SwarmlinkError
 from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
@@ -161,13 +162,12 @@ def run_sitl(
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "logs").mkdir(exist_ok=True)
     sup = Supervisor(out_dir)
-    rec = Recorder(out_dir, scn)
+    rec = Recorder(out_dir, scn, can_log=False)  # the radio host writes can.blf at the source
     listener = UdpTransport()  # the SITLs' streams (--out), and where our SIM_STEPs come from
     step_enc = Encoder(255, 190)  # the orchestrator speaks as a ground station (MAVProxy's ids)
     s_argv = scenario_argv(scn)
     kill_sitl_at = dict(kill_sitl_at or {})
     sitl_port: dict[int, int] = {}
-    bus = None
     t_sim = 0.0
     dead_units: set[int] = set()
     bar = Progress(scn, progress)
@@ -179,7 +179,6 @@ def run_sitl(
                 ]
             )
         )
-        sup.start("radiohost", _py("swarmlink.radiohost", *s_argv, "--bus", spec))
         hub = sup.start(
             "hub",
             _py(
@@ -204,7 +203,10 @@ def run_sitl(
                 "swarmlink.agent", *s_argv, "--unit", str(k), "--vehicle", f"127.0.0.1:{sitl_port[k]}",
                 "--hub", f"127.0.0.1:{hub_port}", "--bus", spec, "--tracks", tracks,
             ))  # fmt: skip
-        bus = open_bus(spec)
+        # last, so its clock (wall × speedup from its start) begins with the vehicles' sim time
+        log_args = ["--can-log", str(out_dir / "can.blf")] if scn.outputs.can_log else []
+        sup.start("radiohost", _py("swarmlink.radiohost", *s_argv, "--bus", spec, *log_args,
+                                   "--counters", str(out_dir / "radio.json")))
         unit_of_port = {p: k for k, p in sitl_port.items()}
         t0 = time.monotonic()
         next_step = t0
@@ -230,14 +232,6 @@ def run_sitl(
                 if unit is not None:
                     rec.vehicle(unit, data, t_sim, stamp_s=time.time())
                 got = listener.recv(timeout_s=0)
-            try:
-                while bus is not None and (frame := bus.recv(timeout=0)) is not None:
-                    rec.can(frame)
-            except TRANSPORT_ERRORS as err:  # the bus server died: the run goes on without CAN
-                sup.events.append({"t_s": round(t_sim, 3), "process": "canbus",
-                                   "event": f"bus lost: {type(err).__name__}: {err}"})
-                shutdown(bus)
-                bus = None
             for unit, t_kill in list(kill_sitl_at.items()):
                 if t_sim >= t_kill:
                     victim = next(c for c in sup.children if c.name == f"sitl-{unit + 1}")
@@ -256,8 +250,6 @@ def run_sitl(
                 break
     finally:
         bar.close()
-        if bus is not None:
-            shutdown(bus)
         sup.stop_all()
         listener.close()
         rec.close()
@@ -274,27 +266,46 @@ def run_sitl(
     result["sitl"] = {
         "speedup": scn.speedup,
         "real_time_factor": float(np.median(rtf)) if rtf else None,
-        **keeping_up(rec, scn, t_sim),
+        **keeping_up(rec, scn, t_sim, _radio_counters(rec, out_dir / "radio.json")),
     }
     write_outputs(scn, rec, result, out_dir)
     return result
 
 
-def keeping_up(rec: Recorder, scn: Scenario, duration_s: float) -> dict[str, float | None]:
+def keeping_up(
+    rec: Recorder, scn: Scenario, duration_s: float, radio_s: float | None = None
+) -> dict[str, float | None]:
     """Did this machine keep up with the speedup? ``agent_tick_ratio``: controller ticks made ÷
-    ticks due over each unit's flight (the worst unit); ``radio_tx_ratio``: radio packets sent ÷
-    due (one per ``RADIO_PERIOD_S`` of sim time, the worst unit). Below ~0.9 the processes ran late
-    and the outcome no longer matches fast mode's: lower the speedup."""
+    ticks due over each unit's flight (the worst unit); ``radio_tx_ratio``: radio packets sent in
+    the radio layer's ``radio_s`` of sim time (default ``duration_s``) ÷ due (one per
+    ``RADIO_PERIOD_S``, the worst unit). Below ~0.9 the processes ran late and the outcome no
+    longer matches fast mode's: lower the speedup."""
     dt = 1.0 / scn.controller.rate_hz
     ticks: dict[int, list[float]] = {}
     for k, r in rec.tracks:
         ticks.setdefault(k, []).append(r.t_s)
     agent = [len(t) / ((max(t) - min(t)) / dt + 1) for t in ticks.values() if len(t) > 1]
-    radio = rec.radio_tx / max(duration_s / RADIO_PERIOD_S, 1.0)
+    span = duration_s if radio_s is None else radio_s
+    radio = rec.can_log.radio_tx / max(span / RADIO_PERIOD_S, 1.0)
     return {
         "agent_tick_ratio": round(min(agent), 3) if agent else None,
-        "radio_tx_ratio": round(float(radio.min()), 3) if duration_s > 0 else None,
+        "radio_tx_ratio": round(float(radio.min()), 3) if span > 0 else None,
     }
+
+
+def _radio_counters(rec: Recorder, path: Path) -> float | None:
+    """Fill the recorder's radio figures from the radio host's counters; returns the sim seconds
+    they span (None, and zeros, if the radio host died unrecorded)."""
+    try:
+        data = json.loads(path.read_text())
+        tx, energy = np.asarray(data["radio_tx"]), np.asarray(data["energy_mJ"], dtype=float)
+        span = float(data["sim_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if tx.shape != rec.can_log.radio_tx.shape or energy.shape != tx.shape:
+        return None
+    rec.can_log.radio_tx[:], rec.can_log.energy_mJ[:] = tx, energy
+    return span
 
 
 def _hub_counters(path: Path, n: int) -> tuple[np.ndarray, np.ndarray]:

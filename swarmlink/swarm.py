@@ -160,20 +160,50 @@ class UnitWatch:
         )
 
 
+class CanLog:
+    """The radio layer's frames: a python-can writer (None: no file) and what the outcome reads
+    from them. Fast mode's Recorder and sitl mode's radio host each keep one."""
+
+    def __init__(self, path: Path | None, n_units: int):
+        self.writer = open_writer(path) if path is not None else None
+        self.n = n_units
+        self.energy_mJ = np.zeros(n_units)  # latest RADIO_STATUS per unit
+        self.radio_tx = np.zeros(n_units, np.int64)  # RADIO_TX frames per unit (keeping up)
+
+    def on_frame(self, msg: can.Message) -> None:
+        if self.writer is not None:
+            self.writer.on_message_received(msg)
+        try:
+            f = can_decode(msg)
+        except ProtocolError:
+            return
+        if not 1 <= f.node_id <= self.n:
+            return
+        if f.name == "RADIO_STATUS":
+            self.energy_mJ[f.node_id - 1] = float(f["energy_mJ"])
+        elif f.name == "RADIO_TX":
+            self.radio_tx[f.node_id - 1] += 1
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.stop()
+            self.writer = None
+
+
 class Recorder:
     """tlog (MAVProxy's format: 8-byte big-endian µs timestamp + packet), CAN log (python-can
-    writer), per-tick tracks, and what the outcome needs from the streams."""
+    writer; ``can_log=False`` when another process writes it), per-tick tracks, and what the
+    outcome needs from the streams."""
 
-    def __init__(self, out_dir: Path, scn: Scenario):
+    def __init__(self, out_dir: Path, scn: Scenario, *, can_log: bool = True):
         self.out_dir = out_dir
         out_dir.mkdir(parents=True, exist_ok=True)
         self.n = scn.n_units
         self.watch = [UnitWatch() for _ in range(self.n)]
         self.tlog = open(out_dir / "flight.tlog", "wb") if scn.outputs.tlog else None
-        self.can_writer = open_writer(out_dir / "can.blf") if scn.outputs.can_log else None
+        log_path = out_dir / "can.blf" if scn.outputs.can_log and can_log else None
+        self.can_log = CanLog(log_path, self.n)
         self.tracks: list[tuple[int, TickRecord]] = []
-        self.energy_mJ = np.zeros(self.n)
-        self.radio_tx = np.zeros(self.n, np.int64)  # RADIO_TX frames seen per unit (keeping up)
 
     def vehicle(self, unit: int, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
         w = self.watch[unit]
@@ -203,18 +233,7 @@ class Recorder:
             self.tlog.write(data)
 
     def can(self, msg: can.Message) -> None:
-        if self.can_writer is not None:
-            self.can_writer.on_message_received(msg)
-        try:
-            f = can_decode(msg)
-        except ProtocolError:
-            return
-        if not 1 <= f.node_id <= self.n:
-            return
-        if f.name == "RADIO_STATUS":
-            self.energy_mJ[f.node_id - 1] = float(f["energy_mJ"])
-        elif f.name == "RADIO_TX":
-            self.radio_tx[f.node_id - 1] += 1
+        self.can_log.on_frame(msg)
 
     def landed_count(self) -> int:
         return sum(w.touchdown is not None for w in self.watch)
@@ -226,8 +245,7 @@ class Recorder:
     def close(self) -> None:
         if self.tlog is not None:
             self.tlog.close()
-        if self.can_writer is not None:
-            self.can_writer.stop()
+        self.can_log.close()
 
 
 class Progress:

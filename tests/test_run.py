@@ -193,10 +193,12 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path):
     for k, period in ((0, 0.1), (1, 0.2)):  # unit 1 ticked at half the controller rate
         for t in np.arange(0.0, 100.0, period):
             rec.tracks.append((k, TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, "position", 1)))
-    rec.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
+    rec.can_log.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
     rec.close()
     ratios = keeping_up(rec, scn, 100.0)
     assert ratios == {"agent_tick_ratio": pytest.approx(0.5, abs=0.01), "radio_tx_ratio": 0.5}
+    # the radio host ran 200 s (it starts before the vehicles): unit 1 then made a quarter
+    assert keeping_up(rec, scn, 100.0, 200.0)["radio_tx_ratio"] == 0.25
     result = {"metrics": dict.fromkeys(("units_deployed", "units_lost", "inside_fraction",
               "min_separation_m", "hex_ratio", "coverage_fraction", "stage_switch_t_s",
               "stage_switch_alt_m", "release_altitude_bound_m", "packet_delivery_ratio",
@@ -205,3 +207,4 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path):
     assert "did not keep up at speedup 3.0" in summary(scn, result, tmp_path, "sitl")
     result["sitl"].update(agent_tick_ratio=1.0, radio_tx_ratio=0.99)
     assert "WARNING" not in summary(scn, result, tmp_path, "sitl")
+
