@@ -197,7 +197,7 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path):
     rec.close()
     ratios = keeping_up(rec, scn, 100.0)
     assert ratios == {"agent_tick_ratio": pytest.approx(0.5, abs=0.01), "radio_tx_ratio": 0.5}
-    # the radio host ran 200 s (it starts before the vehicles): unit 1 then made a quarter
+    # by the radio host's own clock 200 s passed: unit 1 then made a quarter of its packets
     assert keeping_up(rec, scn, 100.0, 200.0)["radio_tx_ratio"] == 0.25
     result = {"metrics": dict.fromkeys(("units_deployed", "units_lost", "inside_fraction",
               "min_separation_m", "hex_ratio", "coverage_fraction", "stage_switch_t_s",
