@@ -95,11 +95,12 @@ def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
     return wall, bare_jsbsim_s(n, sim_s)
 
 
-def sitl_figures(n: int, sim_s: float) -> dict:
-    """``outcome.json``'s ``sitl`` block for N units at the default speedup, every process running."""
+def sitl_figures(n: int, sim_s: float, speedup: float | None = None) -> dict:
+    """``outcome.json``'s ``sitl`` block for N units (default speedup unless given), every process
+    running."""
     from swarmlink.processes import run_sitl
 
-    scn = scenario.default().with_overrides(units=n)
+    scn = scenario.default().with_overrides(units=n, speedup=speedup)
     scn = dataclasses.replace(scn, time_limit_s=sim_s)
     with tempfile.TemporaryDirectory() as d:
         return run_sitl(scn, Path(d), progress=False)["sitl"]
@@ -109,6 +110,8 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--sitl", action="store_true", help="also measure sitl-mode real-time factors")
     p.add_argument("--sitl-units", default="12,25,50", help="swarm sizes for --sitl (comma list)")
+    p.add_argument("--sitl-speedup", type=float, default=None,
+                   help="speedup for --sitl (default: the scenario's)")
     args = p.parse_args()
     for n in (12, 50):
         p50, p99 = agent_latency(n)
@@ -121,7 +124,7 @@ def main() -> None:
         )
     if args.sitl:
         for n in (int(x) for x in args.sitl_units.split(",")):
-            f = sitl_figures(n, sim_s=60.0)
+            f = sitl_figures(n, sim_s=60.0, speedup=args.sitl_speedup)
             print(
                 f"sitl mode N={n}: real-time factor {f['real_time_factor']:.2f} (speedup asked "
                 f"{f['speedup']:g} -> ratio {f['real_time_factor'] / f['speedup']:.2f}); kept up: "
