@@ -192,6 +192,8 @@ def inter_member(
     n = z.size
     if known is None and np.isfinite(d_c) and n >= KDTREE_MIN_N:
         return _inter_member_kdtree(z, k_m, d_0, d_c, gap_min_m)
+    if n == 0:
+        return np.zeros(0, dtype=np.complex128)
     mask = None  # None: every pair but the diagonal counts
     if known is None:
         # about the mean, so the product form below (z_i Σ_j g_ij − Σ_j g_ij z_j) cancels little

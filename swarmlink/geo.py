@@ -20,8 +20,10 @@ from .errors import ParameterError
 
 ArrayLike = npt.ArrayLike
 WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
-#: Newton steps of LocalFrame.to_geodetic (the error falls ~10⁴× per step within 50 km)
+#: Newton steps of LocalFrame.to_geodetic (each shrinks the error ~distance/Earth radius: 600× at
+#: 10 km); a point still off by more than NEWTON_TOL_M (near a pole, say) goes to pymap3d's inverse
 NEWTON_STEPS = 3
+NEWTON_TOL_M = 1e-6
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,7 @@ class LocalFrame:
         """Geodetic -> (east_m, north_m, up_m) about the origin.
 
         pymap3d's geodetic2ecef, then the origin's fixed rotation: what pymap3d.geodetic2enu
-        computes, without redoing the origin's half on every call (6x faster for one point).
+        computes, without redoing the origin's half on every call (5.3 µs against 7.2 µs).
         """
         x, y, z = pymap3d.geodetic2ecef(
             np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float),
@@ -87,15 +89,25 @@ class LocalFrame:
         """(east_m, north_m, up_m) about the origin -> (lat_deg, lon_deg, alt_m).
 
         Newton's method on :meth:`to_local` with the origin's Jacobian: each step shrinks the error
-        by about distance / Earth radius, so three steps agree with pymap3d.enu2geodetic to 1 µm
-        within 10 km and 2 mm within 50 km (MAVLink's 1e-7° is 1 cm) at a quarter of its cost.
+        by about distance / Earth radius, so three steps reach 1 µm within 10 km at under half of
+        pymap3d.enu2geodetic's cost (34 µs against 79 µs for one point). Points still more than
+        ``NEWTON_TOL_M`` off (far away, or near a pole) are handed to pymap3d.enu2geodetic.
         """
-        te, tn, tu = np.asarray(east_m, float), np.asarray(north_m, float), np.asarray(up_m, float)
+        te, tn, tu = np.broadcast_arrays(
+            np.asarray(east_m, float), np.asarray(north_m, float), np.asarray(up_m, float)
+        )
         je, jn, ju = self._m_per_unit
         lon, lat, alt = self.lon0_deg + te / je, self.lat0_deg + tn / jn, self.alt0_m + tu / ju
         for _ in range(NEWTON_STEPS):
             e, n, u = self.to_local(lat, lon, alt)
             lon, lat, alt = lon + (te - e) / je, lat + (tn - n) / jn, alt + (tu - u) / ju
+        e, n, u = self.to_local(lat, lon, alt)
+        off = np.maximum(np.maximum(abs(te - e), abs(tn - n)), abs(tu - u)) > NEWTON_TOL_M
+        if np.any(off):
+            exact = pymap3d.enu2geodetic(
+                te, tn, tu, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
+            )
+            lat, lon, alt = (np.where(off, x, v) for x, v in zip(exact, (lat, lon, alt), strict=True))
         return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
 
     def to_complex(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> np.ndarray:

@@ -181,3 +181,12 @@ def test_damping_saturation_drag():
 def test_bad_input_names_the_parameter(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_no_units_give_no_forces() -> None:
+    """An empty swarm (every unit landed or lost) is a valid input: empty in, empty out."""
+    c = Contour.appendix_i(5, 1, 0.7, 60, K=200)
+    none = np.zeros(0, complex)
+    for f in (forces.inter_member(none, 1e4), forces.inter_member(none, 1e4, known=np.zeros((0, 0))),
+              forces.contour_repulsion(none, c, 1e3), forces.attraction(none, c, 1e-3)):
+        assert f.shape == (0,) and f.dtype == np.complex128

@@ -25,10 +25,11 @@ def test_bad_origin():
         LocalFrame(91.0, 0.0)
 
 
-@pytest.mark.parametrize(("radius_m", "tol_m"), [(10e3, 1e-6), (50e3, 2e-3)])
+@pytest.mark.parametrize(("radius_m", "tol_m"), [(10e3, 2e-6), (50e3, 2e-6)])
 def test_agrees_with_pymap3d_both_ways(radius_m: float, tol_m: float) -> None:
     """Our cached rotation and Newton inverse against pymap3d's own geodetic2enu / enu2geodetic;
-    tol_m is what three Newton steps reach at that distance (docstring of to_geodetic)."""
+    tol_m: 1 µm per ENU axis (NEWTON_TOL_M), up to √3 µm as an ECEF distance; at 50 km the pymap3d
+    fallback answers for the points Newton leaves off."""
     import pymap3d
 
     f = LocalFrame(47.3977, 8.5456, 488.0)
@@ -42,3 +43,11 @@ def test_agrees_with_pymap3d_both_ways(radius_m: float, tol_m: float) -> None:
     back = pymap3d.geodetic2ecef(*f.to_geodetic(e, n, u))
     assert np.max(np.abs(np.subtract(back, pymap3d.geodetic2ecef(lat, lon, alt)))) < tol_m
     assert all(np.ndim(v) == 0 for v in f.to_geodetic(100.0, -200.0, 5.0))  # scalars stay so
+
+
+def test_near_the_pole_to_geodetic_still_inverts_to_local() -> None:
+    """The origin's Jacobian is a poor guess 20 km from a pole: the pymap3d fallback answers."""
+    f = LocalFrame(89.9, 10.0, 0.0)
+    e, n, u = np.array([20e3, -15e3]), np.array([5e3, 20e3]), np.array([100.0, 0.0])
+    back = f.to_local(*f.to_geodetic(e, n, u))
+    assert np.max(np.abs(np.subtract(back, (e, n, u)))) < 1e-6
