@@ -259,6 +259,7 @@ def run_sitl(
             with open(path, newline="") as fh:
                 rec.tracks.extend((k, read_track(row)) for row in csv.DictReader(fh))
     counters = _hub_counters(out_dir / "hub.json", scn.n_units)
+    radio_s = _radio_counters(rec, out_dir / "radio.json")  # energy and packets, before scoring
     lost = lost_units(rec, dead_units)
     result = outcome(scn, rec, counters[0], counters[1], t_sim, lost)
     result["events"] = sup.events
@@ -266,7 +267,7 @@ def run_sitl(
     result["sitl"] = {
         "speedup": scn.speedup,
         "real_time_factor": float(np.median(rtf)) if rtf else None,
-        **keeping_up(rec, scn, t_sim, _radio_counters(rec, out_dir / "radio.json")),
+        **keeping_up(rec, scn, t_sim, radio_s),
     }
     write_outputs(scn, rec, result, out_dir)
     return result

@@ -150,6 +150,9 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
     kept = {k: result["sitl"][k] for k in ("agent_tick_ratio", "radio_tx_ratio")}
     assert all(r is not None and r >= KEEP_UP_RATIO for r in kept.values()), kept
     assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0 == fast["metrics"]["inside_fraction"]
+    # the radio layer's figures come from the radio host's counters; the same 12 radios listening
+    # for the same ~284 sim s spend the same energy (RX current dominates), 5 % for the run length
+    assert m["radio_energy_mJ"] == pytest.approx(fast["metrics"]["radio_energy_mJ"], rel=0.05)
     # Same scenario and seed. The formation the controllers built — the reference points where they
     # froze — agrees within the 20 % (measured: 0.790 vs 0.767). The touchdowns
     # add the landing lottery: each glider lands wherever it is on its 30 m orbit, which spreads
