@@ -211,3 +211,19 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path):
     result["sitl"].update(agent_tick_ratio=1.0, radio_tx_ratio=0.99)
     assert "WARNING" not in summary(scn, result, tmp_path, "sitl")
 
+
+
+def test_radio_counters_fill_the_recorder_and_survive_a_missing_file(tmp_path: Path):
+    from swarmlink.processes import _radio_counters
+    from swarmlink.swarm import Recorder
+
+    rec = Recorder(tmp_path, small(units="2"), can_log=False)
+    path = tmp_path / "radio.json"
+    assert _radio_counters(rec, path) is None  # the radio host died before writing it
+    path.write_text(json.dumps({"radio_tx": [7, 9], "energy_mJ": [1.5, 2.5], "sim_s": 9.5}))
+    assert _radio_counters(rec, path) == 9.5
+    assert rec.can_log.radio_tx.tolist() == [7, 9] and rec.can_log.energy_mJ.tolist() == [1.5, 2.5]
+    path.write_text(json.dumps({"radio_tx": [1], "energy_mJ": [1.0], "sim_s": 1.0}))  # wrong N
+    assert _radio_counters(rec, path) is None and rec.can_log.radio_tx.tolist() == [7, 9]
+    rec.close()
+    assert not (tmp_path / "can.blf").exists()  # sitl mode: the radio host writes the CAN log
