@@ -16,13 +16,11 @@ import numpy as np
 
 from firmware_sim import cc2420
 from firmware_sim.medium import Evaluation, Medium
-from swarmlink.can import BROADCAST, MEDIUM_NODE_ID, Frame, decode, encode
+from swarmlink.can import BROADCAST, MEDIUM_NODE_ID, Frame, clamp, decode, encode
 from swarmlink.errors import ParameterError, ProtocolError
 
 log = logging.getLogger(__name__)
 
-RSSI_RANGE_DBM = (-200.0, 50.0)  # RADIO_RSSI.rssi_dbm range in the DBC
-CIR_RANGE_DB = (-300.0, 300.0)  # RADIO_RSSI.cir_db range in the DBC
 
 Motion = Callable[[float], np.ndarray]  # now_s -> positions (N, 2|3) in metres
 
@@ -93,14 +91,14 @@ class Air:
         kind = "data" if f.name == "RADIO_TX" else "ack"
         out = []
         for j in receivers:
-            cir = float(np.clip(ev.cir_db[i, j], *CIR_RANGE_DB))
+            cir = clamp("RADIO_RSSI", "cir_db", ev.cir_db[i, j])
             out.append(
                 encode(
                     "RADIO_RSSI", MEDIUM_NODE_ID, now_s,
                     receiver=self.node_ids[j], transmitter=f.node_id, seq=int(f["seq"]), kind=kind,
                     delivered="delivered" if ev.delivered[i, j] else "lost",
                     lqi=int(cc2420.lqi_from_sinr_db(cir)),
-                    rssi_dbm=round(float(np.clip(ev.measured_dbm[i, j], *RSSI_RANGE_DBM)), 2),
+                    rssi_dbm=round(clamp("RADIO_RSSI", "rssi_dbm", ev.measured_dbm[i, j]), 2),
                     cir_db=round(cir, 2),
                 )
             )

@@ -27,7 +27,7 @@ import can
 import numpy as np
 
 from firmware_sim import cc2420
-from swarmlink.can import BROADCAST, MAX_RADIO_NODE_ID, Frame, decode, encode
+from swarmlink.can import BROADCAST, MAX_RADIO_NODE_ID, Frame, clamp, decode, encode, wrap
 from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.power import LAWS, AllToAll, Observation, PowerLaw, make_law
 
@@ -170,14 +170,15 @@ class RadioNode:
         return [
             encode(
                 "RADIO_STATUS", nid, now_s,
-                energy_mJ=min(round(self.meter.energy_mJ, 2), 42949672.95),
-                tx_count=self.tx_count % 65536, rx_count=self.rx_count % 65536,
+                energy_mJ=clamp("RADIO_STATUS", "energy_mJ", round(self.meter.energy_mJ, 2)),
+                tx_count=wrap("RADIO_STATUS", "tx_count", self.tx_count),
+                rx_count=wrap("RADIO_STATUS", "rx_count", self.rx_count),
             ),
             encode(
                 "RADIO_ERRORS", nid, now_s,
-                drop_count=self.drop_count % 2**24,
-                bad_frame_count=self.bad_frame_count % 2**24,
-                uptime_s=int(min(uptime, 65535)),
+                drop_count=wrap("RADIO_ERRORS", "drop_count", self.drop_count),
+                bad_frame_count=wrap("RADIO_ERRORS", "bad_frame_count", self.bad_frame_count),
+                uptime_s=int(clamp("RADIO_ERRORS", "uptime_s", uptime)),
             ),
         ]
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
+from .can import clamp as can_clamp
 from .can import encode as can_encode
 from .contour import Contour
 from .errors import ParameterError
@@ -282,9 +283,9 @@ class Agent:
                 can_encode(
                     "RADIO_POSITION",
                     cfg.system_id,
-                    x_m=_clip(own_z.real),
-                    y_m=_clip(own_z.imag),
-                    z_m=min(max(own.alt_m, -3276.0), 3276.0),
+                    x_m=can_clamp("RADIO_POSITION", "x_m", round(own_z.real, 2)),
+                    y_m=can_clamp("RADIO_POSITION", "y_m", round(own_z.imag, 2)),
+                    z_m=can_clamp("RADIO_POSITION", "z_m", round(own.alt_m, 1)),
                 )
             )
             self._next_radio_s = now_s + 1.0
@@ -448,10 +449,6 @@ class Agent:
 
 def _wrap(a: float) -> float:
     return float((a + math.pi) % (2 * math.pi) - math.pi)
-
-
-def _clip(x_m: float) -> float:
-    return min(max(x_m, -83886.0), 83886.0)  # RADIO_POSITION's range in the DBC
 
 
 def _quaternion(roll: float, pitch: float) -> list[float]:

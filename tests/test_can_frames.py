@@ -127,3 +127,15 @@ def test_shipped_dbc_is_a_file_cantools_loads() -> None:
     db = cantools.database.load_file(dbc_path(), strict=True)
     assert len(db.messages) == len(database().messages)
     assert all(m.is_extended_frame and m.length == 8 for m in db.messages)
+
+
+def test_clamp_and_wrap_follow_the_dbc_ranges() -> None:
+    from swarmlink.can import clamp, signal_range, wrap
+
+    assert signal_range("RADIO_RSSI", "cir_db") == (-300.0, 300.0)
+    assert clamp("RADIO_RSSI", "cir_db", 1e9) == 300.0 and clamp("RADIO_RSSI", "cir_db", -5.0) == -5.0
+    assert wrap("RADIO_STATUS", "tx_count", 65536 + 7) == 7
+    assert wrap("RADIO_ERRORS", "drop_count", 2**24) == 0
+    # what they return always encodes
+    encode("RADIO_POSITION", 3, x_m=clamp("RADIO_POSITION", "x_m", 1e7),
+           y_m=clamp("RADIO_POSITION", "y_m", -1e7), z_m=clamp("RADIO_POSITION", "z_m", 5000.0))

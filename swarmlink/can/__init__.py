@@ -61,6 +61,25 @@ def choices(frame: str, signal: str) -> dict[str, int]:
     return {str(v): int(k) for k, v in (sig.choices or {}).items()}
 
 
+@functools.cache
+def signal_range(frame: str, signal: str) -> tuple[float, float]:
+    """[minimum, maximum] of a DBC signal: the physical values :func:`encode` accepts."""
+    sig = _message(frame).get_signal_by_name(signal)
+    assert sig.minimum is not None and sig.maximum is not None, f"{frame}.{signal} has no range"
+    return float(sig.minimum), float(sig.maximum)
+
+
+def clamp(frame: str, signal: str, value: float) -> float:
+    """``value`` saturated to the signal's DBC range (a reading beyond what the frame carries)."""
+    lo, hi = signal_range(frame, signal)
+    return min(max(float(value), lo), hi)
+
+
+def wrap(frame: str, signal: str, count: int) -> int:
+    """A counter modulo the signal's range (0..maximum), as a hardware counter rolls over."""
+    return int(count) % (int(signal_range(frame, signal)[1]) + 1)
+
+
 @dataclass(frozen=True)
 class Frame:
     """A decoded frame: its DBC name, the source node ID and its physical signal values."""
