@@ -7,6 +7,7 @@ the thesis' only through this choice of dt.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -54,10 +55,11 @@ def four_units() -> RefSimConfig:
 
 
 def settle_step(res: RefSimResult, frac: float = 0.01) -> int:
-    """First step after which every unit's speed stays below ``frac`` of the run's peak speed."""
-    s = np.nanmax(res.speed, axis=1)
-    over = np.flatnonzero(s >= frac * np.nanmax(s))
-    return int(over[-1] + 1) if over.size else 0
+    """First step after which every unit's speed stays below ``frac`` of the run's peak speed
+    (:func:`metrics.convergence_time` on the step index; the run's length if it never settles)."""
+    steps = len(res.speed)
+    t = metrics.convergence_time(np.arange(steps), res.speed, frac * np.nanmax(res.speed))
+    return steps if math.isnan(t) else int(t)
 
 
 @run("fig3.3-3.5", "Figs 3.3–3.5 — artificial forces, one and four units (a=5, c=0.7, d=60)")
