@@ -1,12 +1,13 @@
 """End-to-end figures (not a test), each beside a baseline measured in the same run.
 
-    python bench/e2e.py [--sitl [--sitl-units 12,25,50]]   # --sitl: sitl-mode figures (minutes)
+    python bench/e2e.py [--sitl [--sitl-units 12,25,50] [--sitl-speedup X]]   # --sitl: minutes
 
 1. Agent latency, GLOBAL_POSITION_INT in -> setpoint out (the sans-I/O core: parse, controller,
    reference step, encode), p50/p99 at N = 12 and 50 peers known (target p99 <= 5 ms).
 2. Fast-mode throughput ÷ bare JSBSim stepping of the same N gliders for the same sim time
-   (target >= 0.3): what the agents, radios, hub and recording cost on top of the flight model.
-3. (--sitl) sitl mode at N = 12, 25, 50 and the default speedup: the real-time factor (sim
+   (target >= 0.3): what the agents, radios, hub and recording cost on top of the flight model;
+   beside it the same SITL nodes stepped alone, the ceiling no swarm-side speed-up can pass.
+3. (--sitl) sitl mode at N = 12, 25, 50 and the default speedup (or X): the real-time factor (sim
    seconds the vehicles advanced per wall second, against the speedup asked for) and whether the
    agents and radios kept up (ticks and packets made ÷ due): the orchestrator steps the vehicles,
    so their factor alone reads ~1.00 even when the other processes fall behind.
@@ -82,6 +83,27 @@ def bare_jsbsim_s(n: int, sim_s: float) -> float:
     return time.perf_counter() - t0
 
 
+def vehicles_only_s(n: int, sim_s: float) -> float:
+    """Wall time for fast mode's n SITL nodes alone (JSBSim, autopilot, MAVLink streams; no agents,
+    radios or hub) to fly sim_s, stepped as fast mode steps them: the ceiling of fast mode's ratio."""
+    from sitl.node import make_node
+    from swarmlink.clock import StepClock
+    from swarmlink.swarm import release_states
+
+    scn = scenario.default().with_overrides(units=n)
+    clocks = [StepClock() for _ in range(n)]
+    nodes = [make_node(st, clocks[k], system_id=k + 1, aircraft=scn.units.aircraft)
+             for k, st in enumerate(release_states(scn))]
+    dt = 1.0 / scn.controller.rate_hz
+    t0 = time.perf_counter()
+    for _ in range(round(sim_s / dt)):
+        for clk, node in zip(clocks, nodes, strict=True):
+            clk.advance(dt)
+            node.advance()
+            node.data_to_send()
+    return time.perf_counter() - t0
+
+
 def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
     scn = scenario.default().with_overrides(units=n)
     scn = dataclasses.replace(scn, time_limit_s=sim_s)
@@ -118,9 +140,11 @@ def main() -> None:
         print(f"agent latency N={n}: p50 {p50:.2f} ms, p99 {p99:.2f} ms (target p99 <= 5 ms)")
     for n in (12,):
         wall, bare = fast_ratio(n, 60.0)
+        alone = vehicles_only_s(n, 60.0)
         print(
             f"fast mode N={n}, 60 sim s: {wall:.1f} s wall vs bare JSBSim {bare:.1f} s "
-            f"-> throughput ratio {bare / wall:.2f} (target >= 0.3)"
+            f"-> throughput ratio {bare / wall:.2f} (target >= 0.3); its {n} SITL nodes alone "
+            f"{alone:.1f} s -> ceiling {bare / alone:.2f}"
         )
     if args.sitl:
         for n in (int(x) for x in args.sitl_units.split(",")):
