@@ -51,8 +51,8 @@ def open_bus(spec: str, receive: Sequence[str] | None = None) -> can.BusABC:
     ``receive`` names the DBC frames this client reads (any source node); ``()`` reads none and
     None everything. They become python-can ``can_filters``, which a remote client hands to the
     server, so frames nobody asked for never cross the socket: with N radios the mesh sends ~3N
-    frames per packet, and fanning all of them out to N agents that only send was most of the
-    server's load.
+    frames per packet, and N agents that only send had every one of them encoded and pushed to
+    them.
     """
     interface, channel = parse_spec(spec)
     filters = None if receive is None else receive_filters(receive)
