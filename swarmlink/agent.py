@@ -39,7 +39,7 @@ from .can import clamp as can_clamp
 from .can import encode as can_encode
 from .contour import Contour
 from .errors import ParameterError
-from .formation import STAGE_COHESIVE, Area, Formation, integrate
+from .formation import STAGE_COHESIVE, Area, Formation, check_step, integrate
 from .geo import LocalFrame
 from .mavlink.codec import DatagramParser, Encoder, mavlink
 
@@ -92,6 +92,8 @@ class AgentConfig:
                 raise ParameterError(f"agent {key}={getattr(self, key)!r}: expected > 0")
         if not self.failsafe_s > self.own_stale_s:
             raise ParameterError("agent failsafe_s must exceed own_stale_s")
+        for area in self.areas:  # a late tick integrates up to MAX_CATCHUP periods in one step
+            check_step(area.params, MAX_CATCHUP * self.dt_s)
 
     @property
     def system_id(self) -> int:
@@ -332,7 +334,7 @@ class Agent:
         last, self._last_step_s = self._last_step_s, now_s
         if last is None or abs(now_s - last - dt) < 1e-6:
             return dt
-        return min(max(now_s - last, dt), MAX_CATCHUP * dt)
+        return min(max(now_s - last, 0.0), MAX_CATCHUP * dt)  # no floor: lateness is not time
 
     def _step_reference(self, peer_z: dict[int, tuple[complex, float]], dt: float) -> None:
         cfg, n, i = self.cfg, self.n_units, self.cfg.unit
@@ -610,7 +612,9 @@ def main(argv: list[str] | None = None) -> int:
                 next_hello = wall + 1.0 / scn.speedup
             if agent.own is None or now < next_tick:
                 continue
-            next_tick = max(next_tick + dt, now)
+            next_tick += dt
+            if next_tick <= now:  # late: the next tick a period from now, not at once
+                next_tick = now + dt
             out = agent.tick(now)
             for data in out.to_vehicle:
                 veh.send(data, args.vehicle)

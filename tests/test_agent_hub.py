@@ -98,6 +98,9 @@ def test_a_late_tick_moves_the_reference_by_the_sim_time_it_covers():
     # the catch-up is capped (MAX_CATCHUP periods), and a hold does not catch up afterwards
     assert late._reference_dt(10.0) == pytest.approx(5 * late.cfg.dt_s)
     assert late._reference_dt(10.1) == late.cfg.dt_s
+    # lateness is not time: a second tick at the same instant, or a short one, covers what passed
+    assert late._reference_dt(10.1) == 0.0
+    assert late._reference_dt(10.14) == pytest.approx(0.04)
 
 
 def test_peers_come_only_through_the_swarm_and_age_out(agent: Agent):
