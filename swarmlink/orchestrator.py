@@ -311,6 +311,17 @@ def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) ->
     return path
 
 
+OUTPUT_FILES = (
+    "outcome.json", "tracks.csv", "tracks.parquet", "plot.png", "flight.tlog", "can.blf",
+    "hub.json", "radio.json",
+)  # fmt: skip
+
+
+def _files(out_dir: Path) -> list[str]:
+    """The run's outputs that are there (scenario ``outputs`` switch some off; sitl adds two)."""
+    return [name for name in OUTPUT_FILES if (out_dir / name).exists()]
+
+
 def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> str:
     m = result["metrics"]
     bound = m["release_altitude_bound_m"]
@@ -324,7 +335,7 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
         f"{bound_text} (released at {scn.units.alt_m} m)",
         f"  radio: packet delivery {m['packet_delivery_ratio']} ({m['packets_delivered']} relayed, "
         f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
-        f"  sim time {m['duration_s']} s; files: outcome.json tracks plot.png flight.tlog can.blf",
+        f"  sim time {m['duration_s']} s; files: {' '.join(_files(out_dir))}",
     ]
     sitl = result.get("sitl")
     if sitl:

@@ -1,13 +1,13 @@
 """sitl mode: every part of the scenario as a real process on 127.0.0.1, supervised.
 
-Started in order, each printing its address on its first stdout line: the CAN bus server
-(``swarmlink-radio bus``), the swarm hub (``python -m swarmlink.hub``), N ``swarmlink-sitl``
-(``--instance i``, OS-chosen ports, streaming to this process with ``--out``), N
+Started in order, each printing its address (the radio host: ``ready``) on its first stdout
+line: the CAN bus server (``swarmlink-radio bus``), the swarm hub (``python -m swarmlink.hub``), N
+``swarmlink-sitl`` (``--instance i``, OS-chosen ports, streaming to this process with ``--out``), N
 ``swarmlink-agent``, and last the radio host (``python -m swarmlink.radiohost``: the MicaZ firmware
 of every unit and the RF medium), so its clock starts with the vehicles' sim time. This process
-records the vehicles' MAVLink (tlog); the radio host writes the CAN log (BLF) at the source. It shows
-progress and stops when every unit has landed or is lost, or at the time limit. A child that dies
-is recorded and the run goes on; on exit (or Ctrl-C) every child is stopped.
+records the vehicles' MAVLink (tlog); the radio host writes the CAN log (BLF) at the source. It
+shows progress and stops when every unit has landed or is lost, or at the time limit. A child that
+dies is recorded and the run goes on; on exit (or Ctrl-C) every child is stopped.
 """
 
 from __future__ import annotations
@@ -161,6 +161,8 @@ def run_sitl(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "logs").mkdir(exist_ok=True)
+    for stale in ("hub.json", "radio.json"):  # a child killed before writing must not leave
+        (out_dir / stale).unlink(missing_ok=True)  # the last run's counters to be read as ours
     sup = Supervisor(out_dir)
     rec = Recorder(out_dir, scn, can_log=False)  # the radio host writes can.blf at the source
     listener = UdpTransport()  # the SITLs' streams (--out), and where our SIM_STEPs come from
@@ -267,43 +269,42 @@ def run_sitl(
     result["sitl"] = {
         "speedup": scn.speedup,
         "real_time_factor": float(np.median(rtf)) if rtf else None,
-        **keeping_up(rec, scn, t_sim, radio_s),
+        **keeping_up(rec, scn, radio_s),
     }
     write_outputs(scn, rec, result, out_dir)
     return result
 
 
-def keeping_up(
-    rec: Recorder, scn: Scenario, duration_s: float, radio_s: float | None = None
-) -> dict[str, float | None]:
+def keeping_up(rec: Recorder, scn: Scenario, radio_s: float | None) -> dict[str, float | None]:
     """Did this machine keep up with the speedup? ``agent_tick_ratio``: controller ticks made ÷
     ticks due over each unit's flight (the worst unit); ``radio_tx_ratio``: radio packets sent in
-    the radio layer's ``radio_s`` of sim time (default ``duration_s``) ÷ due (one per
-    ``RADIO_PERIOD_S``, the worst unit). Below ~0.9 the processes ran late and the outcome no
-    longer matches fast mode's: lower the speedup."""
+    the radio host's ``radio_s`` of sim time ÷ due (one per ``RADIO_PERIOD_S``, the worst unit;
+    None without the radio host's counters). Below ``KEEP_UP_RATIO`` the processes ran late and
+    the outcome no longer matches fast mode's: lower the speedup."""
     dt = 1.0 / scn.controller.rate_hz
     ticks: dict[int, list[float]] = {}
     for k, r in rec.tracks:
         ticks.setdefault(k, []).append(r.t_s)
     agent = [len(t) / ((max(t) - min(t)) / dt + 1) for t in ticks.values() if len(t) > 1]
-    span = duration_s if radio_s is None else radio_s
-    radio = rec.can_log.radio_tx / max(span / RADIO_PERIOD_S, 1.0)
-    return {
-        "agent_tick_ratio": round(min(agent), 3) if agent else None,
-        "radio_tx_ratio": round(float(radio.min()), 3) if span > 0 else None,
-    }
+    radio = None
+    if radio_s is not None and radio_s > 0:
+        radio = round(float((rec.can_log.radio_tx / max(radio_s / RADIO_PERIOD_S, 1.0)).min()), 3)
+    return {"agent_tick_ratio": round(min(agent), 3) if agent else None, "radio_tx_ratio": radio}
 
 
 def _radio_counters(rec: Recorder, path: Path) -> float | None:
     """Fill the recorder's radio figures from the radio host's counters; returns the sim seconds
-    they span (None, and zeros, if the radio host died unrecorded)."""
+    they span. None if the radio host died unrecorded: the energy is then unknown (NaN, null in
+    outcome.json), not zero."""
     try:
         data = json.loads(path.read_text())
         tx, energy = np.asarray(data["radio_tx"]), np.asarray(data["energy_mJ"], dtype=float)
         span = float(data["sim_s"])
     except (OSError, ValueError, KeyError, TypeError):
-        return None
-    if tx.shape != rec.can_log.radio_tx.shape or energy.shape != tx.shape:
+        tx = energy = None
+    n = rec.can_log.radio_tx.shape
+    if tx is None or energy is None or tx.shape != n or energy.shape != n:
+        rec.can_log.energy_mJ[:] = np.nan
         return None
     rec.can_log.radio_tx[:], rec.can_log.energy_mJ[:] = tx, energy
     return span

@@ -198,10 +198,11 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path):
             rec.tracks.append((k, TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, "position", 1)))
     rec.can_log.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
     rec.close()
-    ratios = keeping_up(rec, scn, 100.0)
+    ratios = keeping_up(rec, scn, 100.0)  # the radio host's counters span 100 sim s
     assert ratios == {"agent_tick_ratio": pytest.approx(0.5, abs=0.01), "radio_tx_ratio": 0.5}
     # by the radio host's own clock 200 s passed: unit 1 then made a quarter of its packets
-    assert keeping_up(rec, scn, 100.0, 200.0)["radio_tx_ratio"] == 0.25
+    assert keeping_up(rec, scn, 200.0)["radio_tx_ratio"] == 0.25
+    assert keeping_up(rec, scn, None)["radio_tx_ratio"] is None  # no counters: unknown, not 0
     result = {"metrics": dict.fromkeys(("units_deployed", "units_lost", "inside_fraction",
               "min_separation_m", "hex_ratio", "coverage_fraction", "stage_switch_t_s",
               "stage_switch_alt_m", "release_altitude_bound_m", "packet_delivery_ratio",
@@ -220,6 +221,7 @@ def test_radio_counters_fill_the_recorder_and_survive_a_missing_file(tmp_path: P
     rec = Recorder(tmp_path, small(units="2"), can_log=False)
     path = tmp_path / "radio.json"
     assert _radio_counters(rec, path) is None  # the radio host died before writing it
+    assert np.isnan(rec.can_log.energy_mJ).all()  # unknown energy, null in outcome.json
     path.write_text(json.dumps({"radio_tx": [7, 9], "energy_mJ": [1.5, 2.5], "sim_s": 9.5}))
     assert _radio_counters(rec, path) == 9.5
     assert rec.can_log.radio_tx.tolist() == [7, 9] and rec.can_log.energy_mJ.tolist() == [1.5, 2.5]
