@@ -126,15 +126,13 @@ def serve(
 ) -> None:
     """Run the router on a python-can bus with ``clock`` until duration_s passes or should_stop().
 
-    ``record`` sees every frame read from the bus and every frame sent to it, in that order.
+    ``record`` sees every frame read from the bus (the router's ``tap`` sees what it sends).
     """
     start = clock()
     next_tick = start
 
     def send(frames: list[can.Message]) -> None:
         for m in frames:
-            if record is not None:
-                record(m)
             try:
                 bus.send(m)
             except can.CanError as err:

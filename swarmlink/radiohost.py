@@ -5,7 +5,7 @@ served on a real python-can bus at the scenario's speedup. It writes the run's C
 (every frame it reads and sends): a recorder on the far side of the bus server fell behind with 25
 radios on two cores and kept 15% of the frames.
 
-    python -m swarmlink.radiohost --scenario FILE|default --bus remote:127.0.0.1:PORT \
+    python -m swarmlink.radiohost --scenario FILE|default --bus remote:127.0.0.1:PORT \\
         [--can-log can.blf] [--counters radio.json]
 """
 
@@ -39,17 +39,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         scn = scenario_from(args)
-        router = Router([*radio_nodes(scn), air(scn)])
-        log = CanLog(Path(args.can_log) if args.can_log else None, scn.n_units)
         bus = open_bus(args.bus, receive=("RADIO_POSITION", "RADIO_CONFIG"))
     except (SwarmlinkError, ValueError, OSError) as err:
         print(f"swarmlink-radiohost: {err}", file=sys.stderr)
+        return 2
+    try:
+        log = CanLog(Path(args.can_log) if args.can_log else None, scn.n_units)
+        router = Router([*radio_nodes(scn), air(scn)], tap=log.on_frame)  # every frame it sends
+    except (SwarmlinkError, ValueError, OSError) as err:
+        print(f"swarmlink-radiohost: {err}", file=sys.stderr)
+        shutdown(bus)
         return 2
     should_stop = stop_flag()
     print("ready", flush=True)
     clock = sim_clock(scn.speedup)
     try:
-        serve(router, bus, clock=clock, should_stop=should_stop, tick_s=0.05, record=log.on_frame)
+        serve(router, bus, clock=clock, should_stop=should_stop, tick_s=0.05,
+              record=log.on_frame)  # and every frame it reads
     except TRANSPORT_ERRORS as err:  # the bus server died: nothing left to serve
         print(f"swarmlink-radiohost: bus {args.bus} lost: {type(err).__name__}: {err}",
               file=sys.stderr)

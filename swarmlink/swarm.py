@@ -20,6 +20,7 @@ power; the CIR threshold is taken before despreading (``SWARM_GAMMA_T``; both co
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 import struct
@@ -47,6 +48,8 @@ from .formation import Area
 from .hub import HubConfig, SwarmHub
 from .mavlink.codec import DatagramParser
 from .scenario import Scenario
+
+log = logging.getLogger(__name__)
 
 RADIO_PERIOD_S = 1.0  # one position-size broadcast per unit per second on the radio mesh
 _TOUCHDOWN = re.compile(r"touchdown (-?\d+\.\d+),(-?\d+\.\d+)")
@@ -172,7 +175,11 @@ class CanLog:
 
     def on_frame(self, msg: can.Message) -> None:
         if self.writer is not None:
-            self.writer.on_message_received(msg)
+            try:
+                self.writer.on_message_received(msg)
+            except (OSError, ValueError) as err:  # disk full, say: stop logging, not the radios
+                log.error("CAN log: %s; no more frames are written", err)
+                self.writer = None
         try:
             f = can_decode(msg)
         except ProtocolError:
