@@ -46,8 +46,9 @@ class Air:
         self.tx_dbm = np.full(len(node_ids), np.nan)  # NaN: not heard yet
         self.bad_frame_count = 0
         self._last_s: float | None = None
-        # the channel at this instant, kept until time, a position or a power moves: one packet's
-        # N−1 ACKs then cost one evaluation, not N−1 (each link's entry is still read only once)
+        # the channel at this instant, kept until time, a position or a power moves, so a packet's
+        # N−1 ACKs cost one evaluation, not N−1. Not when the medium draws per evaluation: a peer's
+        # ACK and its own packet read the same link, and would share one noise/delivery draw
         self._ev: Evaluation | None = None
 
     def __repr__(self) -> str:
@@ -85,7 +86,7 @@ class Air:
             self.tx_dbm[i] = tx
             self._ev = None
         self._advance(now_s)
-        if self._ev is None:
+        if self._ev is None or self.medium.draws:
             self._ev = self.medium.evaluate(self.positions_m, self.tx_dbm)
         ev = self._ev
         kind = "data" if f.name == "RADIO_TX" else "ack"

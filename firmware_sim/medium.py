@@ -140,6 +140,12 @@ class Medium:
             g += self.fading_db
         return g + self.tx_gain_db[:, None] + self.rx_gain_db
 
+    @property
+    def draws(self) -> bool:
+        """Does :meth:`evaluate` draw random numbers (measurement noise, the reception curve)? Then
+        each evaluation is one draw per link, and a caller must not read a link of it twice."""
+        return self.params.measurement_db > 0 or self.params.prr_curve
+
     def evaluate(self, positions_m: npt.ArrayLike, tx_dbm: npt.ArrayLike) -> Evaluation:
         """RSS, measured RSS, CIR, SNR and delivery for every link; NaN tx_dbm = silent node."""
         tx = np.asarray(tx_dbm, dtype=float)

@@ -154,3 +154,21 @@ def test_router_hands_a_radio_only_frames_for_it_or_for_all() -> None:
     assert medium.seen == ["RADIO_RSSI", "RADIO_ACK", "RADIO_TX", "bad"]
     assert three.seen == ["RADIO_RSSI", "RADIO_TX", "bad"]  # its RSSI, the broadcast, the garbage
     assert four.seen == ["RADIO_ACK", "RADIO_TX", "bad"]
+
+
+def test_a_noisy_medium_draws_each_report_afresh() -> None:
+    """With measurement noise, a peer's ACK to A and its own packet to A read the same link at the
+    same instant; they must not share one draw (the per-instant cache is for a noiseless medium)."""
+    n = 3
+    peers = [RadioNode(NodeConfig(node_id=i + 1, role="peer", law="fixed", period_s=0.1))
+             for i in range(n)]
+    pos = np.array([[0, 0], [1.5, 0], [0, 1.0]])
+    air = Air([1, 2, 3], pos, Medium(n, ChannelParams(measurement_db=2.0), np.random.default_rng(4)))
+    reports: list = []
+    run_lockstep(Router([*peers, air], tap=reports.append), 0.1, 0.1)
+    rssi = [decode(m) for m in reports if decode(m).name == "RADIO_RSSI"]
+    by_link: dict = {}
+    for f in rssi:
+        by_link.setdefault((f["transmitter"], f["receiver"]), []).append(f["rssi_dbm"])
+    # each link reported its data packets and the ACKs on it: every report is its own draw
+    assert by_link and all(len(v) >= 2 and len(set(v)) == len(v) for v in by_link.values()), by_link
