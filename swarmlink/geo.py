@@ -91,7 +91,8 @@ class LocalFrame:
         Newton's method on :meth:`to_local` with the origin's Jacobian: each step shrinks the error
         by about distance / Earth radius, so three steps reach 1 µm within 10 km at under half of
         pymap3d.enu2geodetic's cost (34 µs against 79 µs for one point). Points still more than
-        ``NEWTON_TOL_M`` off (far away, or near a pole) are handed to pymap3d.enu2geodetic.
+        ``NEWTON_TOL_M`` off (far away, near a pole), or out of range (across a pole or the
+        antimeridian), are handed to pymap3d.enu2geodetic.
         """
         te, tn, tu = np.broadcast_arrays(
             np.asarray(east_m, float), np.asarray(north_m, float), np.asarray(up_m, float)
@@ -103,12 +104,15 @@ class LocalFrame:
             lon, lat, alt = lon + (te - e) / je, lat + (tn - n) / jn, alt + (tu - u) / ju
         e, n, u = self.to_local(lat, lon, alt)
         off = np.maximum(np.maximum(abs(te - e), abs(tn - n)), abs(tu - u)) > NEWTON_TOL_M
+        off |= (abs(lat) > 90.0) | (abs(lon) > 180.0)  # across a pole or the antimeridian
+        lat, lon, alt = (np.array(v, float) for v in (lat, lon, alt))
         if np.any(off):
             exact = pymap3d.enu2geodetic(
-                te, tn, tu, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
+                te[off], tn[off], tu[off], self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
             )
-            lat, lon, alt = (np.where(off, x, v) for x, v in zip(exact, (lat, lon, alt), strict=True))
-        return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
+            for v, x in zip((lat, lon, alt), exact, strict=True):
+                v[off] = x
+        return lat, lon, alt
 
     def to_complex(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> np.ndarray:
         """Geodetic -> z = east + i·north, the laws' position type."""

@@ -51,3 +51,15 @@ def test_near_the_pole_to_geodetic_still_inverts_to_local() -> None:
     e, n, u = np.array([20e3, -15e3]), np.array([5e3, 20e3]), np.array([100.0, 0.0])
     back = f.to_local(*f.to_geodetic(e, n, u))
     assert np.max(np.abs(np.subtract(back, (e, n, u)))) < 1e-6
+
+
+def test_across_the_antimeridian_and_a_pole_coordinates_stay_in_range() -> None:
+    """Newton converges to lon 180.035 or lat 90.0035 there (a valid inverse, not a coordinate):
+    such points go to pymap3d's inverse."""
+    import pymap3d
+
+    for f, e, n in ((LocalFrame(0.0, 179.99), 5000.0, 0.0), (LocalFrame(89.999, 0.0), 0.0, 500.0)):
+        lat, lon, _ = f.to_geodetic(e, n, 0.0)
+        assert -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0
+        want = pymap3d.enu2geodetic(e, n, 0.0, f.lat0_deg, f.lon0_deg, f.alt0_m)
+        assert abs(lat - want[0]) < 1e-9 and abs(lon - want[1]) < 1e-9
