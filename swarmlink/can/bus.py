@@ -24,7 +24,7 @@ from can_remote.websocket import WebsocketClosed
 
 from swarmlink.errors import ParameterError
 
-from . import NODE_ID_MASK, frame_id
+from . import FRAME_ID_MASK, frame_id
 
 INTERFACES = ("virtual", "remote", "socketcan")
 SERVER_CHANNEL = "swarmlink"  # the server-side virtual channel every remote client joins
@@ -72,12 +72,11 @@ def shutdown(bus: can.BusABC) -> None:
 
 def receive_filters(names: Sequence[str]) -> list[dict[str, int | bool]]:
     """python-can filters that pass DBC frames ``names`` from every node and nothing else."""
-    type_mask = 0x1FFFFFFF & ~NODE_ID_MASK
     if not names:  # node ID 0 is reserved, so this matches no frame that can be sent
-        return [{"can_id": frame_id("RADIO_CONFIG", 1) & type_mask, "can_mask": 0x1FFFFFFF,
+        return [{"can_id": frame_id("RADIO_CONFIG", 1) & FRAME_ID_MASK, "can_mask": 0x1FFFFFFF,
                  "extended": True}]
     return [
-        {"can_id": frame_id(n, 1) & type_mask, "can_mask": type_mask, "extended": True}
+        {"can_id": frame_id(n, 1) & FRAME_ID_MASK, "can_mask": FRAME_ID_MASK, "extended": True}
         for n in names
     ]
 
