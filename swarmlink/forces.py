@@ -27,6 +27,8 @@ GAP_MIN_M = 1e-3
 #: Elements per chunk of an N×K contour kernel or an N×N inter-member block: 128 kB temporaries stay
 #: in cache (measured at N = 200, K = 1000: 1.4× faster than 256 kB chunks, 1.7× than 32 kB).
 _CHUNK_ELEMS = 1 << 14
+#: From this many units inter_member sums by a matrix product (see there).
+PRODUCT_MIN_N = 64
 #: Above this many units the range-limited inter-member force uses a KD-tree instead of N×N.
 KDTREE_MIN_N = 400
 
@@ -195,10 +197,12 @@ def inter_member(
     if n == 0:
         return np.zeros(0, dtype=np.complex128)
     mask = None  # None: every pair but the diagonal counts
+    # F_i = z_i Σ_j g_ij − Σ_j g_ij z_j as a matrix product pays from about this many units (below,
+    # its setup costs more than it saves: measured 35 against 20 µs at N = 12)
+    product = known is None and n >= PRODUCT_MIN_N
     if known is None:
-        # about the mean, so the product form below (z_i Σ_j g_ij − Σ_j g_ij z_j) cancels little
-        zm = z - z.mean()
-        xy = np.c_[zm.real, zm.imag]
+        zm = z - z.mean() if product else z  # about the mean, so the product form cancels little
+        xy = np.c_[zm.real, zm.imag] if product else None
     else:
         known = np.asarray(known, dtype=np.complex128)
         if known.shape != (n, n):
@@ -234,7 +238,7 @@ def inter_member(
         if np.isfinite(d_c):
             np.putmask(br, br >= d_c, np.inf)
         coincident = br == 0
-        product_form = known is None
+        product_form = product
         if coincident.any():  # i < j: +x for the lower index, −x for the higher
             lower = np.arange(n)[None, :] > np.arange(s, e)[:, None]
             bx = np.where(coincident, np.where(lower, 1.0, -1.0), bx)
@@ -247,6 +251,7 @@ def inter_member(
         bg *= br
         np.divide(k_m, bg, out=bg)
         if product_form:
+            assert xy is not None
             b = bg @ xy
             out[s:e] = zm[s:e] * bg.sum(axis=1) - (b[:, 0] + 1j * b[:, 1])
         else:
