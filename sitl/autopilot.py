@@ -11,7 +11,11 @@ Loops, outermost first (DESIGN "Fixed-wing reality"):
       Aircraft" 2012, eq. 10.13, plus a V/R turn-rate feed-forward near the circle), radius never
       below the envelope's orbit minimum;
   failsafe: no setpoint for ``setpoint_timeout_s`` of sim time -> orbit the point where the
-  failsafe began at ``orbit_radius_m``, clockwise, at cruise airspeed.
+  failsafe began at ``orbit_radius_m``, clockwise, at cruise airspeed;
+  final glide (c and failsafe): once the straight line to the orbit's centre is no steeper than the
+  glider's present glide, it leaves the circle and flies that line to touch down on the centre,
+  pitch holding the descent angle to the point (a spot landing: the speed it carries is the
+  energy it trades), so where it lands does not depend on where it was on its circle.
 * airspeed hold through pitch (no throttle): too fast -> pitch up.
 * attitude hold: aileron from bank error and roll rate, elevator from pitch error and pitch rate,
   rudder against sideslip (turn coordination).
@@ -111,6 +115,10 @@ class Gains:
     orbit_length_m: float = 30.0  # floor of the field's length scale (tuned on minisgs)
     qbar_ref_pa: float = 30.0  # dynamic pressure the surface gains were tuned at (≈ 7 m/s)
     integrator_limit: float = 0.3  # |integral term| cap, surface units (anti wind-up)
+    glide_slope_tau_s: float = 3.0  # time constant of the glide-slope estimate (≫ phugoid swing)
+    final_k_gamma: float = 2.0  # final glide: rad of pitch per rad of descent-angle error
+    final_gamma_max_rad: float = math.radians(20.0)  # final glide: steepest descent angle aimed at
+    final_aim_m: float = 3.0  # final glide: closer than this the course stops chasing the point
 
 
 @dataclass(frozen=True)
@@ -281,6 +289,8 @@ class Autopilot:
         self._setpoint: Setpoint | None = None
         self._setpoint_s = -math.inf
         self._failsafe_centre: tuple[float, float] | None = None
+        self._final_course: float | None = None  # set while on the final glide
+        self._glide_slope = 0.0  # sink ÷ ground speed, low-passed (the phugoid is not the glide)
         self._i = _Integrators()
         self._landed = False
         self.bank_cmd_rad = 0.0
@@ -297,12 +307,18 @@ class Autopilot:
             raise ParameterError(why)
         if type(setpoint) is not type(self._setpoint):
             self._i.speed = 0.0
+            self._final_course = None
         self._setpoint = setpoint
         self._setpoint_s = now_s
         self._failsafe_centre = None
 
     def set_landed(self) -> None:
         self._landed = True
+
+    @property
+    def on_final(self) -> bool:
+        """Flying the final glide onto the position target (or the failsafe orbit's centre)."""
+        return self._final_course is not None
 
     def mode(self, now_s: float) -> Mode:
         if self._landed:
@@ -330,19 +346,20 @@ class Autopilot:
         mode = self.mode(now_s)
         if mode is Mode.LANDED:
             return Controls(0.0, 0.0, 0.0)
+        slope = s.v_down_m_s / max(s.ground_speed_m_s, 1.0)
+        self._glide_slope += min(dt_s / g.glide_slope_tau_s, 1.0) * (slope - self._glide_slope)
         sp = self._setpoint
         if mode is Mode.FAILSAFE:
             if self._failsafe_centre is None:
                 self._failsafe_centre = (s.north_m, s.east_m)
+                self._final_course = None
             sp = PositionSetpoint(*self._failsafe_centre, radius_m=None, clockwise=True)
         assert sp is not None
-        if isinstance(sp, AttitudeSetpoint):
+        if isinstance(sp, PositionSetpoint) and self._final_glide_due(s, sp):
+            bank, pitch = self._final_glide(s, sp)
+        elif isinstance(sp, AttitudeSetpoint):
             bank = clamp(sp.roll_rad, -env.bank_max_rad, env.bank_max_rad)
-            # stall margin: pitch may not take the airspeed outside [min, max]
-            kp = g.speed_kp * self._speed_scale
-            lo = g.pitch_trim_rad + kp * (s.airspeed_m_s - env.airspeed_max_m_s)
-            hi = g.pitch_trim_rad + kp * (s.airspeed_m_s - env.airspeed_min_m_s)
-            pitch = clamp(sp.pitch_rad, lo, hi)
+            pitch = clamp(sp.pitch_rad, *self._pitch_margin(s.airspeed_m_s, env.airspeed_min_m_s))
             self.airspeed_cmd_m_s = s.airspeed_m_s
         else:
             omega_ff = 0.0
@@ -367,6 +384,46 @@ class Autopilot:
         pitch = clamp(pitch, env.pitch_min_rad, env.pitch_max_rad)
         self.bank_cmd_rad, self.pitch_cmd_rad = bank, pitch
         return self._attitude_loop(s, bank, pitch, dt_s)
+
+    def _final_glide_due(self, s: AircraftState, sp: PositionSetpoint) -> bool:
+        """Once the descent angle to the point is no steeper than the present glide, go straight
+        in; the decision stands until the setpoint changes kind (or the failsafe begins)."""
+        if self._final_course is None:
+            dn, de = sp.north_m - s.north_m, sp.east_m - s.east_m
+            turn = abs(wrap_pi(math.atan2(de, dn) - s.course_rad))
+            path = math.hypot(dn, de) + turn * self.envelope.min_turn_radius_m(s.airspeed_m_s)
+            if s.alt_m > path * self._glide_slope:
+                return False
+            self._final_course = s.course_rad
+        return True
+
+    def _final_glide(self, s: AircraftState, sp: PositionSetpoint) -> tuple[float, float]:
+        """(bank, pitch) onto the point: course at it (held once within ``final_aim_m``), pitch
+        for the descent angle γ_d = atan(h/d), within the stall/overspeed margins."""
+        env, g = self.envelope, self.gains
+        dn, de = sp.north_m - s.north_m, sp.east_m - s.east_m
+        d = math.hypot(dn, de)
+        if d > g.final_aim_m:
+            self._final_course = math.atan2(de, dn)
+        assert self._final_course is not None
+        err = wrap_pi(self._final_course - s.course_rad)
+        bank = bank_for_course(err, s.airspeed_m_s, g.course_k, env.bank_max_rad)
+        gamma_d = min(math.atan2(max(s.alt_m, 0.0), d), g.final_gamma_max_rad)
+        gamma = math.atan2(s.v_down_m_s, max(s.ground_speed_m_s, 1.0))
+        pitch = s.pitch_rad - g.final_k_gamma * (gamma_d - gamma)
+        self.airspeed_cmd_m_s = s.airspeed_m_s
+        # stretching a glide slower than best glide (cruise) only shortens it
+        return bank, clamp(pitch, *self._pitch_margin(s.airspeed_m_s, env.airspeed_cruise_m_s))
+
+    def _pitch_margin(self, airspeed_m_s: float, slowest_m_s: float) -> tuple[float, float]:
+        """Pitch range that keeps the airspeed inside [slowest, max] (at least the stall margin)
+        when pitch is commanded directly rather than through the speed loop."""
+        env, g = self.envelope, self.gains
+        kp = g.speed_kp * self._speed_scale
+        return (
+            g.pitch_trim_rad + kp * (airspeed_m_s - env.airspeed_max_m_s),
+            g.pitch_trim_rad + kp * (airspeed_m_s - slowest_m_s),
+        )
 
     def _speed_loop(self, airspeed_m_s: float, dt_s: float) -> float:
         """Pitch for the commanded airspeed: too fast -> pitch up (PI, integrator clamped)."""

@@ -7,7 +7,8 @@ formation controller at its reference point against the peers it currently knows
 glider can follow), and sends the vehicle a setpoint that tracks the reference:
 
 * ``position``: SET_POSITION_TARGET_GLOBAL_INT, position-only — the autopilot flies to the point and
-  circles it (standard MAVLink, so any autopilot that takes GUIDED targets can be driven);
+  circles it (standard MAVLink, so any autopilot that takes GUIDED targets can be driven); ours
+  lands on it (``sitl.autopilot``'s final glide);
 * ``velocity``: SET_POSITION_TARGET_GLOBAL_INT, velocity-only — the course to the reference point
   at the cruise airspeed; the glider overflies the point and turns back, circling it;
 * ``attitude``: SET_ATTITUDE_TARGET — bank proportional to the course error to the reference point

@@ -154,6 +154,38 @@ def test_orbit_radius_is_never_below_the_envelope_minimum() -> None:
     assert measured.orbit_radius_for(5.0) == 20.0
 
 
+def test_final_glide_begins_once_the_line_to_the_point_is_no_steeper_than_the_glide() -> None:
+    ap = Autopilot(ENV)
+    point = PositionSetpoint(100.0, 0.0)  # 100 m ahead of a glider gliding 0.2 in 7
+    t = 0.0
+    for _ in range(1500):  # 30 s of the same glide: the low-passed slope settles at 0.2/7
+        ap.command(point, t)
+        ap.update(level_state(alt_m=50.0), t, 0.02)
+        t += 0.02
+    assert not ap.on_final  # 50 m up: the line to the point (1 in 2) is far too steep
+    ap.update(level_state(alt_m=2.9), t, 0.02)  # 1 in 34 is steeper than 1 in 35
+    assert not ap.on_final
+    ap.update(level_state(alt_m=2.8), t, 0.02)  # 1 in 36: straight in
+    assert ap.on_final
+    ap.update(level_state(alt_m=20.0), t, 0.02)  # the decision stands
+    assert ap.on_final
+    ap.command(VelocitySetpoint(7.0, 0.0), t)  # until the setpoint changes kind
+    assert not ap.on_final
+
+
+def test_final_glide_pitches_for_the_descent_angle_to_the_point() -> None:
+    def pitch_on_final(alt_m: float) -> float:
+        ap = Autopilot(ENV)
+        ap.command(PositionSetpoint(100.0, 0.0), 0.0)
+        ap._final_course = 0.0  # already on final, flying north at the point
+        ap.update(level_state(alt_m=alt_m, airspeed_m_s=9.0), 0.0, 0.02)  # room to slow down
+        assert ap.on_final and ap.bank_cmd_rad == pytest.approx(0.0)
+        return ap.pitch_cmd_rad
+
+    # the glide (0.2 in 7) against the line to the point: above it -> nose down, below -> up
+    assert pitch_on_final(6.0) < math.radians(-3.0) < pitch_on_final(1.0)
+
+
 def test_attitude_loop_signs_match_jsbsim() -> None:
     ap = Autopilot(ENV)
     # command a right bank and a pitch above the current one, at safe airspeed

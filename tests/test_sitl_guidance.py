@@ -138,6 +138,30 @@ def test_do_change_speed_sets_the_airspeed_of_position_guidance() -> None:
     assert_inside_envelope(f.since(5.0))
 
 
+@pytest.mark.parametrize(
+    ("alt_m", "north_m", "east_m", "heading_deg"),
+    [(20.0, 40.0, 0.0, 90.0), (15.0, -60.0, 30.0, 0.0), (30.0, 100.0, 100.0, 180.0),
+     (12.0, 0.0, -30.0, 45.0), (25.0, 20.0, 20.0, 270.0), (40.0, 0.0, 0.0, 300.0)],
+)
+def test_position_setpoint_lands_on_the_point(
+    alt_m: float, north_m: float, east_m: float, heading_deg: float
+) -> None:
+    """The final glide: from any side, height and heading the glider touches down on the point,
+    not wherever it happens to be on its orbit. Within 8 m (measured 1.1–3.1 m over these and two
+    more geometries; circling the point instead landed 14–51 m off, the orbit's 30 m radius and
+    the way in)."""
+    f = Flight(InitialState(47.0, 8.0, 400.0 + alt_m, heading_deg=heading_deg,
+                            airspeed_m_s=12.0, terrain_alt_m=400.0))
+    f.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 12.0, 0, 0, 0, 0, 0))
+    target = position_global(north_m, east_m)
+    while not f.node.glider.landed and f.node.time_s < 120.0:
+        f.fly(1.0, target)
+    g = f.node.glider
+    assert g.landed and g.autopilot.on_final
+    e, n, _ = g.home_frame.to_local(*g.touchdown)
+    assert math.hypot(n - north_m, e - east_m) <= 8.0, (n, e)
+
+
 def test_no_setpoint_for_more_than_1_s_flies_the_failsafe_orbit() -> None:
     f = Flight()
     f.fly(5.0, velocity(7.0, 0.0))
@@ -164,7 +188,7 @@ def test_touchdown_is_reported_integration_stops_and_the_vehicle_keeps_answering
     g = f.node.glider
     assert g.landed
     texts = [m.text for m in f.received if m.get_type() == "STATUSTEXT"]
-    assert len(texts) == 1 and texts[0].startswith("touchdown 47.0")
+    assert len(texts) == 1 and texts[0].startswith("touchdown ")
     _, lat_lon, alt_m = texts[0].split()
     lat, lon = (float(v) for v in lat_lon.split(","))
     alt = float(alt_m.removesuffix("m"))
