@@ -178,6 +178,7 @@ Setpoint = VelocitySetpoint | AttitudeSetpoint | PositionSetpoint
 SPEED_MAX_M_S = 100.0  # a velocity setpoint beyond this is a bad packet, not a wish (glider ≪ 100)
 POSITION_MAX_M = 1.0e6  # 1000 km from home: beyond any deployment area
 ATTITUDE_MAX_RAD = math.radians(90.0)  # |roll|, |pitch| beyond this is not an attitude target
+TURN_HOLD_RAD = math.radians(135.0)  # final glide: a course error beyond this keeps its turn side
 SPEED_INTEGRATOR_LIMIT_RAD = 0.3  # |pitch from the airspeed integrator| cap (anti wind-up), ~17°
 
 
@@ -407,6 +408,10 @@ class Autopilot:
             self._final_course = math.atan2(de, dn)
         assert self._final_course is not None
         err = wrap_pi(self._final_course - s.course_rad)
+        if abs(err) > TURN_HOLD_RAD and self.bank_cmd_rad != 0.0:
+            # the point behind: keep turning the way the turn began, or the error's sign flips
+            # with every tick around ±180° and the glider flies straight on, away from the point
+            err = math.copysign(abs(err), self.bank_cmd_rad)
         bank = bank_for_course(err, s.airspeed_m_s, g.course_k, env.bank_max_rad)
         gamma_d = min(math.atan2(max(s.alt_m, 0.0), d), g.final_gamma_max_rad)
         gamma = math.atan2(s.v_down_m_s, max(s.ground_speed_m_s, 1.0))

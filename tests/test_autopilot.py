@@ -186,6 +186,20 @@ def test_final_glide_pitches_for_the_descent_angle_to_the_point() -> None:
     assert pitch_on_final(6.0) < math.radians(-3.0) < pitch_on_final(1.0)
 
 
+def test_final_glide_keeps_its_turn_side_with_the_point_behind() -> None:
+    """Around ±180° the course error's sign flips with the smallest sway; a turn that followed it
+    would bank left, right, left and fly straight on, away from the point (seed 4 once did, 100 m)."""
+    ap = Autopilot(ENV)
+    ap.command(PositionSetpoint(-100.0, 0.0), 0.0)  # straight behind a glider flying north
+    ap._final_course = math.pi
+    banks = []
+    for k, sway in enumerate((0.01, -0.01, 0.01, -0.01)):  # heading a hair either side of north
+        ap.update(level_state(alt_m=3.0, v_east_m_s=7.0 * sway), 0.02 * k, 0.02)
+        banks.append(ap.bank_cmd_rad)
+    assert all(b > 0.0 for b in banks) or all(b < 0.0 for b in banks), banks
+    assert abs(banks[-1]) == pytest.approx(ENV.bank_max_rad)
+
+
 def test_attitude_loop_signs_match_jsbsim() -> None:
     ap = Autopilot(ENV)
     # command a right bank and a pitch above the current one, at safe airspeed

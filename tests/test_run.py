@@ -153,16 +153,16 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
     # the radio layer's figures come from the radio host's counters; the same 12 radios listening
     # for the same ~284 sim s spend the same energy (RX current dominates), 5 % for the run length
     assert m["radio_energy_mJ"] == pytest.approx(fast["metrics"]["radio_energy_mJ"], rel=0.05)
-    # Same scenario and seed. The formation the controllers built — the reference points where they
-    # froze — agrees within the issue's 20 % (measured: 0.790 vs 0.767). The touchdowns
-    # add the landing lottery: each glider lands wherever it is on its 30 m orbit, which spreads
-    # fast mode's own hex ratio with sd 0.04 over seeds 1–6 (reference points: sd 0.015). Two such
-    # draws differ with sd ≈ 0.057, so 20 % of 0.67 (0.134) would fail ~2 % of fair runs; 30 % is
-    # 3.5 sd (measured in sitl: 0.703 against 0.683, 3 %; 0.58–0.60 before the agent waited for
-    # the vehicle's ON_GROUND).
+    # Same scenario and seed: the touchdowns' hex ratio within the issue's 20 %. The gliders land
+    # on their frozen reference points (the SITL's final glide; 96 fast-mode touchdowns over seeds
+    # 1–8 were 1.0–7.9 m from them), so the touchdowns' hex ratio follows the references' (the
+    # difference had sd 0.009 over those seeds) and sitl differs from fast mode only by the
+    # formation the controllers built. That is checked too, also at 20 % (measured before the final
+    # glide: 0.790 vs 0.767).
     fast_ref, sitl_ref = _reference_hex(fast_dir), _reference_hex(tmp_path)
     assert abs(sitl_ref - fast_ref) <= 0.2 * fast_ref, (sitl_ref, fast_ref)
-    assert abs(m["hex_ratio"] - fast["metrics"]["hex_ratio"]) <= 0.3 * fast["metrics"]["hex_ratio"]
+    fast_hex = fast["metrics"]["hex_ratio"]
+    assert abs(m["hex_ratio"] - fast_hex) <= 0.2 * fast_hex, (m["hex_ratio"], fast_hex)
     mlog = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"), dialect="common")
     n = 0
     while (msg := mlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
