@@ -135,16 +135,27 @@ def main() -> None:
     p.add_argument("--sitl-speedup", type=float, default=None,
                    help="speedup for --sitl (default: the scenario's)")
     args = p.parse_args()
+    p50_ms = {}
     for n in (12, 50):
         p50, p99 = agent_latency(n)
+        p50_ms[n] = p50
         print(f"agent latency N={n}: p50 {p50:.2f} ms, p99 {p99:.2f} ms (target p99 <= 5 ms)")
     for n in (12,):
-        wall, bare = fast_ratio(n, 60.0)
-        alone = vehicles_only_s(n, 60.0)
+        sim_s = 60.0
+        wall, bare = fast_ratio(n, sim_s)
+        alone = vehicles_only_s(n, sim_s)
         print(
-            f"fast mode N={n}, 60 sim s: {wall:.1f} s wall vs bare JSBSim {bare:.1f} s "
+            f"fast mode N={n}, {sim_s:g} sim s: {wall:.1f} s wall vs bare JSBSim {bare:.1f} s "
             f"-> throughput ratio {bare / wall:.2f} (target >= 0.3); its {n} SITL nodes alone "
             f"{alone:.1f} s -> ceiling {bare / alone:.2f}"
+        )
+        # what the 0.3 target leaves, per unit and controller tick, for everything but JSBSim
+        unit_ticks = n * sim_s * scenario.default().controller.rate_hz
+        budget_us = (bare / 0.3 - bare) / unit_ticks * 1e6
+        print(
+            f"  the 0.3 target leaves {budget_us:.0f} µs per unit per controller tick beyond "
+            f"JSBSim; the SITL node's own Python takes {(alone - bare) / unit_ticks * 1e6:.0f} µs "
+            f"of it and an agent tick (p50, N={n}) {p50_ms[n] * 1e3:.0f} µs"
         )
     if args.sitl:
         for n in (int(x) for x in args.sitl_units.split(",")):
