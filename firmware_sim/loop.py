@@ -45,17 +45,19 @@ class Router:
 
     def __init__(self, endpoints: Sequence[Endpoint], tap: Callable[[can.Message], None] | None = None):
         self.endpoints = list(endpoints)
-        self.tap = tap  # sees every frame the endpoints send (recording, plots)
+        self.tap = tap  # sees every frame the endpoints send (in-memory stepping: tests, plots)
         self.error_count = 0
         self._everyone = list(range(len(self.endpoints)))
         self._listen_all: list[int] = []
-        self._by_node: dict[int, list[int]] = {}
+        by_node: dict[int, list[int]] = {}
         for k, ep in enumerate(self.endpoints):
             nid = getattr(ep, "node_id", None)
             if nid is None:
                 self._listen_all.append(k)
             else:
-                self._by_node.setdefault(int(nid), []).append(k)
+                by_node.setdefault(int(nid), []).append(k)
+        # who gets a frame for each node: that node's endpoints and the listen-all ones, in order
+        self._for_node = {nid: sorted(self._listen_all + ks) for nid, ks in by_node.items()}
 
     def _targets(self, msg: can.Message) -> list[int]:
         try:
@@ -64,7 +66,7 @@ class Router:
             return self._everyone  # each endpoint counts the bad frame itself
         if to == BROADCAST:
             return self._everyone
-        return sorted(self._listen_all + self._by_node.get(to, []))
+        return self._for_node.get(to, self._listen_all)
 
     def tick(self, now_s: float) -> list[can.Message]:
         out: list[can.Message] = []
@@ -126,7 +128,8 @@ def serve(
 ) -> None:
     """Run the router on a python-can bus with ``clock`` until duration_s passes or should_stop().
 
-    ``record`` sees every frame read from the bus (the router's ``tap`` sees what it sends).
+    ``record`` sees every frame read from the bus and every frame sent on it; a send that fails
+    is counted in ``router.error_count`` and not recorded, so the log holds what was on the wire.
     """
     start = clock()
     next_tick = start
@@ -138,6 +141,9 @@ def serve(
             except can.CanError as err:
                 router.error_count += 1
                 log.warning("bus send failed for 0x%08X: %s", m.arbitration_id, err)
+                continue
+            if record is not None:
+                record(m)
 
     while not should_stop() and (duration_s is None or clock() - start < duration_s):
         msg = bus.recv(timeout=max(0.0, next_tick - clock()))

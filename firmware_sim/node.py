@@ -27,7 +27,16 @@ import can
 import numpy as np
 
 from firmware_sim import cc2420
-from swarmlink.can import BROADCAST, MAX_RADIO_NODE_ID, Frame, clamp, decode, encode, wrap
+from swarmlink.can import (
+    BROADCAST,
+    MAX_RADIO_NODE_ID,
+    Frame,
+    addressee,
+    clamp,
+    decode,
+    encode,
+    wrap,
+)
 from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.power import LAWS, AllToAll, Observation, PowerLaw, make_law
 
@@ -222,12 +231,13 @@ class RadioNode:
         )
 
     def _handle(self, f: Frame, now_s: float) -> list[can.Message]:
-        me = self.config.node_id
-        if f.name == "RADIO_CONFIG" and f["target"] in (BROADCAST, me):
+        if addressee(f) not in (BROADCAST, self.config.node_id):
+            return []  # for another radio
+        if f.name == "RADIO_CONFIG":
             self._apply_config(f)
-        elif f.name == "RADIO_RSSI" and f["receiver"] == me:
+        elif f.name == "RADIO_RSSI":
             return self._on_rssi(f, now_s)
-        elif f.name == "RADIO_ACK" and f["dest"] == me:
+        elif f.name == "RADIO_ACK":
             self._on_ack(f, now_s)
         return []
 

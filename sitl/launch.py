@@ -6,7 +6,6 @@ line, so ``--port 0`` (OS-chosen) works. Closing terminates the child, then kill
 
 from __future__ import annotations
 
-import selectors
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -14,6 +13,7 @@ from pathlib import Path
 from typing import IO, Self
 
 from swarmlink.errors import SwarmlinkError
+from swarmlink.procutil import first_line
 
 STARTUP_TIMEOUT_S = 30.0  # a cold interpreter importing JSBSim and pymavlink on a loaded machine
 
@@ -35,11 +35,7 @@ class SitlProcess:
             stdin=subprocess.DEVNULL,
             text=True,
         )
-        assert self.proc.stdout is not None
-        with selectors.DefaultSelector() as sel:  # a child that hangs silently must not hang us
-            sel.register(self.proc.stdout, selectors.EVENT_READ)
-            ready = sel.select(timeout=STARTUP_TIMEOUT_S)
-        line = self.proc.stdout.readline().strip() if ready else ""
+        line = first_line(self.proc, STARTUP_TIMEOUT_S)
         if not line.startswith("swarmlink-sitl "):
             self.close()
             raise SitlStartError(

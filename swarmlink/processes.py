@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import json
-import selectors
 import subprocess
 import sys
 import time
@@ -32,7 +31,7 @@ from .can.bus import remote_spec
 from .errors import SwarmlinkError
 from .mavlink.codec import Encoder, mavlink
 from .mavlink.transport import UdpTransport
-from .procutil import scenario_argv
+from .procutil import first_line, scenario_argv
 from .scenario import Scenario
 from .swarm import RADIO_PERIOD_S, Progress, Recorder, lost_units, release_states
 
@@ -71,18 +70,9 @@ class Supervisor:
         )
         child = Child(name, proc, log)
         self.children.append(child)
-        assert proc.stdout is not None
-        sel = selectors.DefaultSelector()
-        sel.register(proc.stdout, selectors.EVENT_READ)
-        end = time.monotonic() + STARTUP_S
-        while time.monotonic() < end:
-            if sel.select(timeout=0.5):
-                line = proc.stdout.readline()
-                if line:
-                    child.first_line = line.strip()
-                    return child
-            if proc.poll() is not None:
-                break
+        child.first_line = first_line(proc, STARTUP_S)
+        if child.first_line:
+            return child
         log.flush()
         tail = (self.out_dir / "logs" / f"{name}.log").read_text()[-800:]
         raise ChildError(

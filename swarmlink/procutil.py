@@ -1,10 +1,13 @@
 """Small pieces every swarmlink process shares: load the scenario it was started with, stop on
-SIGTERM/SIGINT, and a clock that runs at the scenario's speedup."""
+SIGTERM/SIGINT, a clock that runs at the scenario's speedup, and a parent's read of a child's
+first line."""
 
 from __future__ import annotations
 
 import argparse
+import selectors
 import signal
+import subprocess
 import time
 from collections.abc import Callable
 
@@ -54,3 +57,18 @@ def sim_clock(speedup: float, start: float | None = None) -> Callable[[], float]
     """Sim seconds since ``start`` (default: now) at wall × speedup."""
     t0 = time.monotonic() if start is None else start
     return lambda: (time.monotonic() - t0) * speedup
+
+
+def first_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
+    """The child's first line of stdout, stripped; "" when it exits or stays silent for
+    ``timeout_s`` (a child that hangs without a word must not hang its parent)."""
+    assert proc.stdout is not None
+    end = time.monotonic() + timeout_s
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while (left := end - time.monotonic()) > 0.0:
+            if sel.select(timeout=min(left, 0.5)):
+                return proc.stdout.readline().strip()
+            if proc.poll() is not None:
+                return ""
+    return ""

@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         log = CanLog(Path(args.can_log) if args.can_log else None, scn.n_units)
-        router = Router([*radio_nodes(scn), air(scn)], tap=log.on_frame)  # every frame it sends
+        router = Router([*radio_nodes(scn), air(scn)])
     except (SwarmlinkError, ValueError, OSError) as err:
         print(f"swarmlink-radiohost: {err}", file=sys.stderr)
         shutdown(bus)
@@ -55,7 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     clock = sim_clock(scn.speedup)
     try:
         serve(router, bus, clock=clock, should_stop=should_stop, tick_s=0.05,
-              record=log.on_frame)  # and every frame it reads
+              record=log.on_frame)  # every frame it reads and sends
     except TRANSPORT_ERRORS as err:  # the bus server died: nothing left to serve
         print(f"swarmlink-radiohost: bus {args.bus} lost: {type(err).__name__}: {err}",
               file=sys.stderr)

@@ -9,7 +9,6 @@ Every child is bounded by --duration-s and terminated in the fixture's finalizer
 from __future__ import annotations
 
 import random
-import selectors
 import subprocess
 import sys
 import time
@@ -23,18 +22,10 @@ from firmware_sim import table53
 from swarmlink.can import FRAME_ID_MASK, database, decode, encode, frame_id
 from swarmlink.can.bus import open_bus, remote_spec
 from swarmlink.errors import ProtocolError
+from swarmlink.procutil import first_line
 
 Spawn = Callable[..., tuple[subprocess.Popen[str], str]]
 STARTUP_S = 30.0  # generous: two cores shared by several engineers
-
-
-def _first_line(p: subprocess.Popen[str], timeout_s: float) -> str:
-    assert p.stdout is not None
-    sel = selectors.DefaultSelector()
-    sel.register(p.stdout, selectors.EVENT_READ)
-    if not sel.select(timeout_s):
-        raise TimeoutError(f"{p.args}: no output within {timeout_s} s")
-    return p.stdout.readline().strip()
 
 
 @pytest.fixture
@@ -45,7 +36,7 @@ def spawn() -> Iterator[Spawn]:
         p = subprocess.Popen([sys.executable, "-m", "firmware_sim", *args],
                              stdout=subprocess.PIPE, stderr=stderr, text=True)
         children.append(p)
-        return p, _first_line(p, STARTUP_S)
+        return p, first_line(p, STARTUP_S)
 
     yield start
     for p in children:
@@ -316,8 +307,8 @@ def test_radio_host_and_hub_outlive_a_dead_bus_server_with_a_clear_error(
                           str(counters)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
     ]
     try:
-        assert _first_line(procs[0], STARTUP_S) == "ready"
-        assert _first_line(procs[1], STARTUP_S).startswith("swarmlink-hub udp=127.0.0.1:")
+        assert first_line(procs[0], STARTUP_S) == "ready"
+        assert first_line(procs[1], STARTUP_S).startswith("swarmlink-hub udp=127.0.0.1:")
         server.kill()
         server.wait(10)
         radiohost, hub = procs

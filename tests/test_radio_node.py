@@ -172,3 +172,36 @@ def test_a_noisy_medium_draws_each_report_afresh() -> None:
         by_link.setdefault((f["transmitter"], f["receiver"]), []).append(f["rssi_dbm"])
     # each link reported its data packets and the ACKs on it: every report is its own draw
     assert by_link and all(len(v) >= 2 and len(set(v)) == len(v) for v in by_link.values()), by_link
+
+
+def test_serve_records_what_it_reads_and_sends_but_not_a_failed_send() -> None:
+    """On a real python-can virtual bus. A send failure cannot be provoked on it, so that one
+    path is a stand-in: ``send`` raises CanError for one frame ID, as a full TX queue would."""
+    from firmware_sim.loop import serve
+
+    class Echo:  # answers every frame with one frame that goes out and one that fails
+        def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]:
+            return [can.Message(arbitration_id=0x100, data=b"ok"),
+                    can.Message(arbitration_id=0x200, data=b"lost")]
+
+        def tick(self, now_s: float) -> list[can.Message]:
+            return []
+
+    with (can.Bus(interface="virtual", channel="serve-record") as ours,
+          can.Bus(interface="virtual", channel="serve-record") as theirs):
+        real_send = ours.send
+
+        def send(msg: can.Message, timeout: float | None = None) -> None:
+            if msg.arbitration_id == 0x200:
+                raise can.CanOperationError("transmit buffer full")
+            real_send(msg, timeout)
+
+        ours.send = send  # type: ignore[method-assign]
+        theirs.send(can.Message(arbitration_id=0x050, data=b"in"))
+        router = Router([Echo()])
+        recorded: list[can.Message] = []
+        serve(router, ours, duration_s=0.2, record=recorded.append)
+        assert [m.arbitration_id for m in recorded] == [0x050, 0x100]
+        assert router.error_count == 1
+        heard = theirs.recv(timeout=1.0)
+        assert heard is not None and heard.arbitration_id == 0x100
