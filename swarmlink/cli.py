@@ -46,9 +46,13 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{scn.mode}-seed{scn.seed}"
     from .orchestrator import run, summary
 
-    result = run(scn, out, progress=not args.quiet)
+    try:
+        result = run(scn, out, progress=not args.quiet)
+    except KeyboardInterrupt:  # during start-up: nothing flew yet, so nothing to write
+        print("swarmlink run: interrupted before the swarm was released", file=sys.stderr)
+        return 130
     print(summary(scn, result, out, scn.mode))
-    return 0
+    return 130 if "interrupted_at_s" in result else 0  # 128 + SIGINT, as a shell reports it
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -78,7 +78,11 @@ def outcome(
     hub_dropped: np.ndarray,
     duration_s: float,
     lost: list[int],
+    interrupted: bool = False,
 ) -> dict[str, Any]:
+    """The scored run. ``interrupted`` (Ctrl-C): the run stopped at ``duration_s`` as a time limit
+    would stop it, so units still in the air have no touchdown and count as lost; the outcome
+    says so with ``interrupted_at_s``."""
     frame = scn.origin
     z0 = scn.release_positions()
     assignment = scn.assignment()
@@ -150,7 +154,10 @@ def outcome(
     m["packet_delivery_ratio"] = _r(delivery_ratio(hub_delivered, hub_dropped))
     m["packets_delivered"], m["packets_dropped"] = int(hub_delivered.sum()), int(hub_dropped.sum())
     m["radio_energy_mJ"] = _r(float(rec.can_log.energy_mJ.sum()), 3)
-    return {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
+    result = {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
+    if interrupted:
+        result["interrupted_at_s"] = _r(duration_s, 3)
+    return result
 
 
 def _stage_switch(rec: Recorder, scn: Scenario) -> tuple[float, float]:
@@ -337,6 +344,11 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
         f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
         f"  sim time {m['duration_s']} s; files: {' '.join(_files(out_dir))}",
     ]
+    if result.get("interrupted_at_s") is not None:
+        lines.append(
+            f"  INTERRUPTED at t = {result['interrupted_at_s']} s (Ctrl-C): what was recorded is "
+            "written and scored; units still in the air count as lost"
+        )
     sitl = result.get("sitl")
     if sitl:
         ratios = [sitl.get("agent_tick_ratio"), sitl.get("radio_tx_ratio")]
@@ -364,13 +376,18 @@ def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, A
     rec = Recorder(out_dir, scn)
     swarm = FastSwarm(scn, rec)
     bar = Progress(scn, progress)
+    interrupted = False
     try:
         duration = swarm.run(bar)
+    except KeyboardInterrupt:  # Ctrl-C: stop here; score and write what was recorded
+        interrupted, duration = True, swarm.t_s
     finally:
         bar.close()
         rec.close()
     lost = lost_units(rec, swarm.dead)
-    result = outcome(scn, rec, swarm.hub.delivered, swarm.hub.dropped, duration, lost)
+    result = outcome(
+        scn, rec, swarm.hub.delivered, swarm.hub.dropped, duration, lost, interrupted=interrupted
+    )
     write_outputs(scn, rec, result, out_dir)
     return result
 

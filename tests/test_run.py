@@ -4,8 +4,10 @@ people have (pymavlink for the tlog, cantools for the CAN log), faults, and sitl
 import csv
 import json
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import can
@@ -139,6 +141,46 @@ def _reference_hex(out_dir: Path) -> float:
             last[row["unit"]] = complex(float(row["ref_x"]), float(row["ref_y"]))
     area = scenario.default().formation_areas()[0]
     return metrics.hex_ratio(area.contour, np.array(list(last.values())))
+
+
+def _interrupt_run(tmp_path: Path, *args: str) -> tuple[int, str, Path]:
+    """``swarmlink run`` as a user starts it, Ctrl-C (SIGINT to it alone) once its tlog has grown
+    past 20 kB, i.e. mid-flight; its exit code, its stdout and its run directory."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "swarmlink", "run", *args, "--out", str(out),
+                          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tlog, end = out / "flight.tlog", time.monotonic() + 120.0
+    while not (tlog.exists() and tlog.stat().st_size > 20_000) and p.poll() is None:
+        assert time.monotonic() < end, "the run never got going"
+        time.sleep(0.1)
+    assert p.poll() is None, p.communicate()  # still flying when interrupted
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120.0)
+    assert "Traceback" not in stderr, stderr
+    return p.returncode, stdout, out
+
+
+def test_ctrl_c_in_fast_mode_writes_and_scores_what_was_recorded(tmp_path: Path):
+    rc, stdout, out = _interrupt_run(tmp_path, "--mode", "fast", "--units", "4")
+    assert rc == 130  # 128 + SIGINT, as a shell reports an interrupted command
+    result = json.loads((out / "outcome.json").read_text())
+    t_stop = result["interrupted_at_s"]
+    assert 0.0 < t_stop < 100.0  # long before any touchdown (the default run lands at ~285 s)
+    assert result["metrics"]["duration_s"] == t_stop and result["metrics"]["units_lost"] == 4
+    with open(out / "tracks.csv", newline="") as fh:
+        t = [float(row["t"]) for row in csv.DictReader(fh)]
+    assert t and max(t) <= t_stop + 1e-6  # the tracks up to the interrupt, nothing invented
+    assert "INTERRUPTED at t = " in stdout and (out / "plot.png").exists()
+
+
+def test_ctrl_c_in_sitl_mode_stops_every_child_and_writes_the_outcome(tmp_path: Path):
+    rc, stdout, out = _interrupt_run(tmp_path, "--mode", "sitl", "--units", "2")
+    assert rc == 130
+    result = json.loads((out / "outcome.json").read_text())
+    assert result["interrupted_at_s"] > 0.0 and "INTERRUPTED" in stdout
+    # no child outlives the run: each was started with a path inside the run directory
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout
+    assert left.strip() == "", left
 
 
 @pytest.mark.slow
