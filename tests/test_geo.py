@@ -63,3 +63,24 @@ def test_across_the_antimeridian_and_a_pole_coordinates_stay_in_range() -> None:
         assert -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0
         want = pymap3d.enu2geodetic(e, n, 0.0, f.lat0_deg, f.lon0_deg, f.alt0_m)
         assert abs(lat - want[0]) < 1e-9 and abs(lon - want[1]) < 1e-9
+
+
+def test_one_point_gives_what_the_array_gives() -> None:
+    """A single point runs in math floats (every control tick converts one); it must answer as
+    the numpy path does, to 10 nm and 1e-12°: both are pymap3d's formula, and math's and numpy's
+    sin/cos may differ in the last bit, a few ulp of ECEF's 6.4e6 m (ulp 0.9 nm)."""
+    f = LocalFrame(47.3977, 8.5456, 488.0)
+    rng = np.random.default_rng(9)
+    e, n = rng.uniform(-20e3, 20e3, (2, 200))
+    u = rng.uniform(-50.0, 3000.0, 200)
+    lat, lon, alt = f.to_geodetic(e, n, u)
+    for k in range(200):
+        one = f.to_geodetic(float(e[k]), float(n[k]), float(u[k]))
+        assert np.allclose(one[:2], (lat[k], lon[k]), rtol=0, atol=1e-12)
+        assert abs(one[2] - alt[k]) < 1e-8
+        back = f.to_local(float(lat[k]), float(lon[k]), float(alt[k]))
+        assert np.allclose(back, (e[k], n[k], u[k]), rtol=0, atol=2e-6)
+    le, ln, lu = f.to_local(lat, lon, alt)
+    rows = zip(lat.tolist(), lon.tolist(), alt.tolist(), strict=True)
+    point = np.array([f.to_local(a, b, c) for a, b, c in rows])
+    assert np.max(np.abs(point - np.c_[le, ln, lu])) < 1e-8
