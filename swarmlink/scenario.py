@@ -13,6 +13,7 @@ every area and obstacle. The embedded default is ``swarmlink/data/default_scenar
 from __future__ import annotations
 
 import difflib
+import importlib.util
 import math
 import re
 import tomllib
@@ -35,6 +36,7 @@ MODES = ("fast", "sitl")
 RELEASE_PATTERNS = ("line", "ring", "grid")
 CONTROLLER_OUTPUTS = ("velocity", "attitude", "position")
 TRACK_FORMATS = ("csv", "parquet")
+PARQUET_MODULES = ("pandas", "pyarrow")  # what tracks = "parquet" writes with (extra [parquet])
 SHAPE_SOURCES = ("shape", "geojson", "csv", "points")
 APPENDIX_KEYS = ("a", "b", "c", "d", "K")
 WEIGHT_KEYS = ("k_A1", "k_A2", "k_R2", "k_M", "k_F", "k_AC", "k_O")
@@ -704,6 +706,13 @@ def _cross_check(s: Scenario) -> None:
         s.radio.channel_params()
     except (TypeError, ValueError) as err:
         raise ScenarioError(f"{src}: radio.medium: {err}") from err
+    if s.outputs.tracks == "parquet":  # say so now, not after the run
+        missing = [m for m in PARQUET_MODULES if importlib.util.find_spec(m) is None]
+        if missing:
+            raise ScenarioError(
+                f"{src}: outputs.tracks = \"parquet\" needs {' and '.join(missing)}, not "
+                "installed: pip install 'swarmlink[parquet]' (or write tracks = \"csv\")"
+            )
     if not ctl.d_c_m > ctl.d_0_m:
         raise ScenarioError(
             f"{src}: controller.d_c_m: expected > d_0_m ({ctl.d_0_m:g}), got {_show(ctl.d_c_m)}"

@@ -87,6 +87,28 @@ def small(**subs: str) -> scenario.Scenario:
     return scenario.loads(scenario_text(**base), "small.toml")
 
 
+def test_parquet_tracks_hold_what_the_csv_holds(tmp_path: Path):
+    import pandas as pd
+
+    run_fast(small(units="2", tracks='"parquet"'), tmp_path / "pq", progress=False)
+    run_fast(small(units="2"), tmp_path / "csv", progress=False)
+    pq = pd.read_parquet(tmp_path / "pq" / "tracks.parquet")
+    csv_ = pd.read_csv(tmp_path / "csv" / "tracks.csv")
+    assert list(pq.columns) == list(csv_.columns) and len(pq) == len(csv_) > 100
+    pd.testing.assert_frame_equal(pq, csv_, check_dtype=False)
+
+
+def test_parquet_tracks_without_pyarrow_are_refused_on_load(monkeypatch: pytest.MonkeyPatch):
+    """pyarrow cannot be uninstalled under a running test: find_spec stands in for its absence."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "pyarrow" else real(name, *a))
+    with pytest.raises(scenario.ScenarioError, match=r"outputs.tracks = \"parquet\" needs pyarrow"):
+        small(tracks='"parquet"')
+
+
 def test_fast_mode_is_byte_identical_for_a_seed(tmp_path: Path):
     scn = small()
     run_fast(scn, tmp_path / "a", progress=False)
