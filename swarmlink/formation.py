@@ -329,10 +329,11 @@ def check_step(params: FormationParams, dt_s: float) -> None:
 @dataclass
 class PeerTable:
     """What each unit last heard of each other unit: position and time heard (stages travel
-    separately: refsim's units read each other's true stage, agents their peers' HEARTBEATs).
+    separately: refsim's units read each other's true stage).
 
-    The agents' view of the swarm through a lossy network (§5; DESIGN "Radio and formation are one
-    loop"); :meth:`view` turns it into the ``known``/``known_mask`` the controller takes.
+    The reference simulator's view of the swarm through a lossy network (§5; DESIGN "Radio and
+    formation are one loop"); :meth:`view` turns it into the ``known``/``known_mask`` the
+    controller takes. Agents keep their own peers from MAVLink (``swarmlink.agent``).
     """
 
     n_units: int
