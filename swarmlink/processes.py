@@ -163,6 +163,7 @@ def run_sitl(
     t_sim = 0.0
     dead_units: set[int] = set()
     bar = Progress(scn, progress)
+    t0: float | None = None  # wall time of the release
     interrupted = False
     try:
         spec = remote_spec(
@@ -203,47 +204,48 @@ def run_sitl(
         unit_of_port = {p: k for k, p in sitl_port.items()}
         t0 = time.monotonic()
         next_step = t0
-        try:
-            while True:
-                now = time.monotonic()
-                t_sim = (now - t0) * scn.speedup
-                if now >= next_step:
-                    for k, port in sitl_port.items():
-                        if k not in dead_units:
-                            listener.send(
-                                step_enc.pack(
-                                    mavlink.MAVLink_command_long_message(
-                                        k + 1, 1, MAV_CMD_SIM_STEP, 0, t_sim, 0, 0, 0, 0, 0, 0
-                                    )
-                                ),
-                                ("127.0.0.1", port),
-                            )
-                    next_step = now + 1.0 / STEP_HZ
-                got = listener.recv(timeout_s=0.01)
-                while got is not None:
-                    data, addr = got
-                    unit = unit_of_port.get(addr[1]) if isinstance(addr, tuple) else None
-                    if unit is not None:
-                        rec.vehicle(unit, data, t_sim, stamp_s=time.time())
-                    got = listener.recv(timeout_s=0)
-                for unit, t_kill in list(kill_sitl_at.items()):
-                    if t_sim >= t_kill:
-                        victim = next(c for c in sup.children if c.name == f"sitl-{unit + 1}")
-                        victim.proc.kill()
-                        sup.events.append(
-                            {"t_s": round(t_sim, 3), "process": victim.name, "event": "killed"}
+        while True:
+            now = time.monotonic()
+            t_sim = (now - t0) * scn.speedup
+            if now >= next_step:
+                for k, port in sitl_port.items():
+                    if k not in dead_units:
+                        listener.send(
+                            step_enc.pack(
+                                mavlink.MAVLink_command_long_message(
+                                    k + 1, 1, MAV_CMD_SIM_STEP, 0, t_sim, 0, 0, 0, 0, 0, 0
+                                )
+                            ),
+                            ("127.0.0.1", port),
                         )
-                        del kill_sitl_at[unit]
-                for c in sup.check(t_sim):
-                    if c.name.startswith("sitl-"):
-                        dead_units.add(int(c.name.split("-")[1]) - 1)
-                bar(t_sim, rec.landed_count())
-                if rec.done(dead_units):
-                    break
-                if t_sim >= scn.time_limit_s:
-                    break
-        except KeyboardInterrupt:  # Ctrl-C: stop the children; score and write what was recorded
-            interrupted = True
+                next_step = now + 1.0 / STEP_HZ
+            got = listener.recv(timeout_s=0.01)
+            while got is not None:
+                data, addr = got
+                unit = unit_of_port.get(addr[1]) if isinstance(addr, tuple) else None
+                if unit is not None:
+                    rec.vehicle(unit, data, t_sim, stamp_s=time.time())
+                got = listener.recv(timeout_s=0)
+            for unit, t_kill in list(kill_sitl_at.items()):
+                if t_sim >= t_kill:
+                    victim = next(c for c in sup.children if c.name == f"sitl-{unit + 1}")
+                    victim.proc.kill()
+                    sup.events.append(
+                        {"t_s": round(t_sim, 3), "process": victim.name, "event": "killed"}
+                    )
+                    del kill_sitl_at[unit]
+            for c in sup.check(t_sim):
+                if c.name.startswith("sitl-"):
+                    dead_units.add(int(c.name.split("-")[1]) - 1)
+            bar(t_sim, rec.landed_count())
+            if rec.done(dead_units):
+                break
+            if t_sim >= scn.time_limit_s:
+                break
+    except KeyboardInterrupt:  # Ctrl-C: stop the children; then score and write what was recorded
+        if t0 is None:
+            raise  # during start-up: nothing flew yet
+        interrupted = True
     finally:
         bar.close()
         sup.stop_all()
