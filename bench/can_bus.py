@@ -19,8 +19,8 @@ import time
 
 import can
 
-from swarmlink.can import encode
-from swarmlink.can.bus import open_bus, remote_spec
+from swarmlink.adapters.can import encode
+from swarmlink.adapters.can.bus import open_bus, remote_spec
 
 TARGET_FPS = 20_000  # the target across processes
 BITRATE_BPS = 1_000_000  # a classical CAN bus at 1 Mbit/s
@@ -69,7 +69,7 @@ def sender(spec: str, count: int) -> None:
 
 
 def cross_process(count: int) -> float:
-    server = subprocess.Popen([sys.executable, "-m", "firmware_sim", "bus"],
+    server = subprocess.Popen([sys.executable, "-m", "swarmlink.parts.radio", "bus"],
                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     child = None
     try:

@@ -28,8 +28,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import jsbsim  # noqa: E402
 
 from swarmlink import scenario  # noqa: E402
+from swarmlink.adapters.mavlink.codec import Encoder, mavlink  # noqa: E402
 from swarmlink.agent import Agent  # noqa: E402
-from swarmlink.mavlink.codec import Encoder, mavlink  # noqa: E402
 from swarmlink.swarm import FastSwarm, Recorder, agent_config  # noqa: E402
 
 M = mavlink
@@ -86,8 +86,8 @@ def bare_jsbsim_s(n: int, sim_s: float) -> float:
 def vehicles_only_s(n: int, sim_s: float) -> float:
     """Wall time for fast mode's n SITL nodes alone (JSBSim, autopilot, MAVLink streams; no agents,
     radios or hub) to fly sim_s, stepped as fast mode steps them: the ceiling of fast mode's ratio."""
-    from sitl.node import make_node
-    from swarmlink.clock import StepClock
+    from swarmlink.parts.clock import StepClock
+    from swarmlink.parts.vehicle.node import make_node
     from swarmlink.swarm import release_states
 
     scn = scenario.default().with_overrides(units=n)

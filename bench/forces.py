@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from swarmlink import forces
-from swarmlink.contour import Contour
-from swarmlink.formation import Formation, FormationParams
+from swarmlink.laws import forces
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import Formation, FormationParams
 
 
 def loop_forces(

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from firmware_sim.medium import ChannelParams, Medium
+from swarmlink.laws.channel import ChannelParams, Medium
 
 TARGET_N100_S = 2e-3  # the target for one evaluation at N = 100
 

@@ -24,7 +24,8 @@ from pymavlink import mavutil
 if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)
 
-from sitl.autopilot import (
+from swarmlink.parts.clock import StepClock
+from swarmlink.parts.vehicle.autopilot import (
     G_M_S2,
     AttitudeSetpoint,
     Autopilot,
@@ -32,16 +33,15 @@ from sitl.autopilot import (
     Setpoint,
     VelocitySetpoint,
 )
-from sitl.fdm import (
+from swarmlink.parts.vehicle.fdm import (
     DEFAULT_AIRCRAFT,
     FT_M,
     KT_M_S,
     MINISGS_ENVELOPE,
     InitialState,
 )
-from sitl.launch import SitlProcess
-from sitl.node import make_node
-from swarmlink.clock import StepClock
+from swarmlink.parts.vehicle.launch import SitlProcess
+from swarmlink.parts.vehicle.node import make_node
 
 FDM_RATE_HZ = 100
 START = InitialState(47.0, 8.0, 900.0, airspeed_m_s=7.0, terrain_alt_m=400.0)  # 500 m to glide

@@ -36,13 +36,13 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from .can import clamp as can_clamp
-from .can import encode as can_encode
-from .contour import Contour
-from .errors import ParameterError
-from .formation import STAGE_COHESIVE, Area, Formation, check_step, integrate
-from .geo import LocalFrame
-from .mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.adapters.can import clamp as can_clamp
+from swarmlink.adapters.can import encode as can_encode
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.errors import ParameterError
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import STAGE_COHESIVE, Area, Formation, check_step, integrate
+from swarmlink.laws.geo import LocalFrame
 
 M = mavlink
 COMP_AGENT = M.MAV_COMP_ID_ONBOARD_COMPUTER  # 191: the agent's own component id
@@ -551,11 +551,11 @@ def main(argv: list[str] | None = None) -> int:
     import selectors
     import sys
 
-    from .can.bus import open_bus, shutdown
-    from .errors import SwarmlinkError
-    from .mavlink.transport import UdpTransport
-    from .procutil import add_scenario_args, scenario_from, stop_flag
-    from .swarm import agent_config
+    from swarmlink.adapters.can.bus import open_bus, shutdown
+    from swarmlink.adapters.mavlink.transport import UdpTransport
+    from swarmlink.errors import SwarmlinkError
+    from swarmlink.procutil import add_scenario_args, scenario_from, stop_flag
+    from swarmlink.swarm import agent_config
 
     def hostport(text: str) -> tuple[str, int]:
         host, _, port = text.rpartition(":")

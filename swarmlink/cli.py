@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .reproduce.report import reproduce
+    from swarmlink.reproduce.report import reproduce
 
     try:
         rows = reproduce(Path(args.out), args.only, progress=not args.quiet)
@@ -24,7 +24,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from .scenario import check
+    from swarmlink.scenario import check
 
     ok, text = check(args.file)
     print(text, file=sys.stdout if ok else sys.stderr)
@@ -32,8 +32,8 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from . import scenario
-    from .errors import ScenarioError
+    from swarmlink import scenario
+    from swarmlink.errors import ScenarioError
 
     try:
         scn = scenario.load(args.file) if args.file else scenario.default()
@@ -44,7 +44,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{scn.mode}-seed{scn.seed}"
-    from .orchestrator import run, summary
+    from swarmlink.orchestrator import run, summary
 
     try:
         result = run(scn, out, progress=not args.quiet)

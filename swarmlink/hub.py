@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
-from .can import decode as can_decode
-from .errors import ParameterError, ProtocolError
-from .geo import LocalFrame
-from .mavlink.codec import DatagramParser
+from swarmlink.adapters.can import decode as can_decode
+from swarmlink.adapters.mavlink.codec import DatagramParser
+from swarmlink.errors import ParameterError, ProtocolError
+from swarmlink.laws.geo import LocalFrame
 
 
 @dataclass(frozen=True)
@@ -149,11 +149,11 @@ def main(argv: list[str] | None = None) -> int:
     import json
     import sys
 
-    from .can.bus import TRANSPORT_ERRORS, open_bus, shutdown
-    from .errors import SwarmlinkError
-    from .mavlink.transport import UdpTransport
-    from .procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
-    from .swarm import hub_config
+    from swarmlink.adapters.can.bus import TRANSPORT_ERRORS, open_bus, shutdown
+    from swarmlink.adapters.mavlink.transport import UdpTransport
+    from swarmlink.errors import SwarmlinkError
+    from swarmlink.procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
+    from swarmlink.swarm import hub_config
 
     p = argparse.ArgumentParser(prog="swarmlink-hub")
     add_scenario_args(p)

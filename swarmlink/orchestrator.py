@@ -16,12 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from sitl.fdm import sink_rate_m_s
-
-from . import analysis, metrics
-from .hub import delivery_ratio
-from .scenario import Scenario
-from .swarm import FastSwarm, Progress, Recorder, lost_units
+from swarmlink.hub import delivery_ratio
+from swarmlink.laws import analysis, metrics
+from swarmlink.parts.vehicle.fdm import sink_rate_m_s
+from swarmlink.scenario import Scenario
+from swarmlink.swarm import FastSwarm, Progress, Recorder, lost_units
 
 
 def _versions() -> dict[str, str]:
@@ -231,7 +230,7 @@ def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) ->
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    from .reproduce.plots import draw_areas
+    from swarmlink.reproduce.plots import draw_areas
 
     fig = Figure(figsize=(8, 7), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
@@ -394,7 +393,7 @@ def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, A
 
 def run(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
     if scn.mode == "sitl":
-        from .processes import run_sitl
+        from swarmlink.processes import run_sitl
 
         return run_sitl(scn, out_dir, progress=progress)
     return run_fast(scn, out_dir, progress=progress)

@@ -23,17 +23,16 @@ from typing import IO, Any
 
 import numpy as np
 
-from sitl.fdm import InitialState
-from sitl.vehicle import MAV_CMD_SIM_STEP
-
-from .agent import read_track
-from .can.bus import remote_spec
-from .errors import SwarmlinkError
-from .mavlink.codec import Encoder, mavlink
-from .mavlink.transport import UdpTransport
-from .procutil import first_line, scenario_argv
-from .scenario import Scenario
-from .swarm import RADIO_PERIOD_S, Progress, Recorder, lost_units, release_states
+from swarmlink.adapters.can.bus import remote_spec
+from swarmlink.adapters.mavlink.codec import Encoder, mavlink
+from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.agent import read_track
+from swarmlink.errors import SwarmlinkError
+from swarmlink.parts.vehicle.endpoint import MAV_CMD_SIM_STEP
+from swarmlink.parts.vehicle.fdm import InitialState
+from swarmlink.procutil import first_line, scenario_argv
+from swarmlink.scenario import Scenario
+from swarmlink.swarm import RADIO_PERIOD_S, Progress, Recorder, lost_units, release_states
 
 STARTUP_S = 60.0  # generous: N JSBSim processes importing on 2 cores
 STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
@@ -131,7 +130,8 @@ def _sitl_argv(k: int, st: InitialState, out: str, aircraft: str) -> list[str]:
         "--airspeed-m-s": st.airspeed_m_s,
         "--aircraft": aircraft,
     }
-    return _py("sitl", "--lockstep", *(x for kv in flags.items() for x in (kv[0], str(kv[1]))))
+    args = (x for kv in flags.items() for x in (kv[0], str(kv[1])))
+    return _py("swarmlink.parts.vehicle", "--lockstep", *args)
 
 
 def run_sitl(
@@ -147,7 +147,7 @@ def run_sitl(
     SIM_STEP at ``STEP_HZ``; each agent runs on its own vehicle's time (``time_boot_ms``), so the
     whole swarm shares one sim time and a slow start delays nobody's release.
     """
-    from .orchestrator import outcome, write_outputs
+    from swarmlink.orchestrator import outcome, write_outputs
 
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "logs").mkdir(exist_ok=True)
@@ -168,7 +168,7 @@ def run_sitl(
     try:
         spec = remote_spec(
             int(
-                sup.start("canbus", _py("firmware_sim", "bus", "--port", "0")).first_line.split()[
+                sup.start("canbus", _py("swarmlink.parts.radio", "bus", "--port", "0")).first_line.split()[
                     -1
                 ]
             )
@@ -199,7 +199,7 @@ def run_sitl(
             ))  # fmt: skip
         # last, so its clock (wall × speedup from its start) begins with the vehicles' sim time
         log_args = ["--can-log", str(out_dir / "can.blf")] if scn.outputs.can_log else []
-        sup.start("radiohost", _py("swarmlink.radiohost", *s_argv, "--bus", spec, *log_args,
+        sup.start("radiohost", _py("swarmlink.parts.radio.host", *s_argv, "--bus", spec, *log_args,
                                    "--counters", str(out_dir / "radio.json")))
         unit_of_port = {p: k for k, p in sitl_port.items()}
         t0 = time.monotonic()

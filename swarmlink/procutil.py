@@ -11,7 +11,7 @@ import subprocess
 import time
 from collections.abc import Callable
 
-from .scenario import Scenario, default, load
+from swarmlink.scenario import Scenario, default, load
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:

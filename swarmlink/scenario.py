@@ -24,13 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.medium import ChannelParams
-
-from .analysis import suggest_params, thesis_damping
-from .contour import Contour
-from .errors import ContourError, ParameterError, ScenarioError
-from .formation import Area, FormationParams
-from .geo import LocalFrame
+from swarmlink.errors import ContourError, ParameterError, ScenarioError
+from swarmlink.laws.analysis import suggest_params, thesis_damping
+from swarmlink.laws.channel import ChannelParams
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import Area, FormationParams
+from swarmlink.laws.geo import LocalFrame
 
 MODES = ("fast", "sitl")
 RELEASE_PATTERNS = ("line", "ring", "grid")

@@ -32,22 +32,21 @@ from pathlib import Path
 import can
 import numpy as np
 
-from firmware_sim.air import Air
-from firmware_sim.loop import Router
-from firmware_sim.medium import Medium
-from firmware_sim.node import NodeConfig, RadioNode
-from sitl.fdm import InitialState
-from sitl.node import SitlNode, make_node
-
-from .agent import Agent, AgentConfig, TickRecord
-from .can import decode as can_decode
-from .can.record import open_writer
-from .clock import StepClock
-from .errors import ProtocolError
-from .formation import Area
-from .hub import HubConfig, SwarmHub
-from .mavlink.codec import DatagramParser
-from .scenario import Scenario
+from swarmlink.adapters.can import decode as can_decode
+from swarmlink.adapters.can.record import open_writer
+from swarmlink.adapters.mavlink.codec import DatagramParser
+from swarmlink.agent import Agent, AgentConfig, TickRecord
+from swarmlink.errors import ProtocolError
+from swarmlink.hub import HubConfig, SwarmHub
+from swarmlink.laws.channel import Medium
+from swarmlink.laws.formation import Area
+from swarmlink.parts.clock import StepClock
+from swarmlink.parts.radio.air import Air
+from swarmlink.parts.radio.loop import Router
+from swarmlink.parts.radio.node import NodeConfig, RadioNode
+from swarmlink.parts.vehicle.fdm import InitialState
+from swarmlink.parts.vehicle.node import SitlNode, make_node
+from swarmlink.scenario import Scenario
 
 log = logging.getLogger(__name__)
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from swarmlink import scenario
+from swarmlink.adapters.can import MEDIUM_NODE_ID, encode
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
 from swarmlink.agent import COMP_AGENT, Agent
-from swarmlink.can import MEDIUM_NODE_ID, encode
 from swarmlink.hub import HubConfig, SwarmHub
-from swarmlink.mavlink.codec import DatagramParser, Encoder, mavlink
 from swarmlink.swarm import agent_config
 
 M = mavlink

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from swarmlink import analysis
-from swarmlink.contour import Contour
 from swarmlink.errors import ParameterError
+from swarmlink.laws import analysis
+from swarmlink.laws.contour import Contour
 
 
 def test_damping_rules():

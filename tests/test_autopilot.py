@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl.autopilot import (
+from swarmlink.errors import ParameterError
+from swarmlink.parts.vehicle.autopilot import (
     G_M_S2,
     AircraftState,
     AttitudeSetpoint,
@@ -23,7 +24,6 @@ from sitl.autopilot import (
     orbit_turn_rate_ff,
     wrap_pi,
 )
-from swarmlink.errors import ParameterError
 
 ENV = Envelope(airspeed_stall_m_s=4.0, airspeed_min_m_s=5.2, airspeed_cruise_m_s=7.0,
                airspeed_max_m_s=15.0)

@@ -9,12 +9,12 @@ from pathlib import Path
 import can
 import pytest
 
-from firmware_sim import table53
-from firmware_sim.loop import Router, run_lockstep
-from swarmlink.can import FRAME_ID_MASK, dbc_path, decode, encode
-from swarmlink.can.bus import open_bus, parse_spec, remote_spec
-from swarmlink.can.record import open_writer, record
+from swarmlink.adapters.can import FRAME_ID_MASK, dbc_path, decode, encode
+from swarmlink.adapters.can.bus import open_bus, parse_spec, remote_spec
+from swarmlink.adapters.can.record import open_writer, record
 from swarmlink.errors import ParameterError
+from swarmlink.parts.radio import table53
+from swarmlink.parts.radio.loop import Router, run_lockstep
 
 
 def test_parse_spec() -> None:

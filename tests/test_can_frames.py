@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from swarmlink.can import (
+from swarmlink.adapters.can import (
     FRAME_ID_MASK,
     MEDIUM_NODE_ID,
     choices,
@@ -19,7 +19,7 @@ from swarmlink.can import (
     frame_id,
 )
 from swarmlink.errors import ParameterError, ProtocolError
-from swarmlink.power import LAWS
+from swarmlink.laws.power import LAWS
 
 # (frame, source node, signals, 29-bit ID, payload hex). RADIO_TX was derived by hand:
 # seq=1 -> byte0 01; pa_level 31 in bits 8-12 and law 6 (direct) in bits 13-16 -> byte1 0xDF;
@@ -130,7 +130,7 @@ def test_shipped_dbc_is_a_file_cantools_loads() -> None:
 
 
 def test_clamp_and_wrap_follow_the_dbc_ranges() -> None:
-    from swarmlink.can import clamp, signal_range, wrap
+    from swarmlink.adapters.can import clamp, signal_range, wrap
 
     assert signal_range("RADIO_RSSI", "cir_db") == (-300.0, 300.0)
     assert clamp("RADIO_RSSI", "cir_db", 1e9) == 300.0 and clamp("RADIO_RSSI", "cir_db", -5.0) == -5.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from firmware_sim import cc2420
 from swarmlink.errors import ParameterError
+from swarmlink.laws import cc2420
 
 
 @pytest.mark.parametrize(("level", "dbm", "ma"), cc2420.PA_TABLE)

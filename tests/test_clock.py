@@ -7,10 +7,10 @@ import threading
 
 import pytest
 
-from sitl.fdm import InitialState
-from sitl.node import make_node
-from swarmlink.clock import Clock, StepClock, WallClock
 from swarmlink.errors import ParameterError
+from swarmlink.parts.clock import Clock, StepClock, WallClock
+from swarmlink.parts.vehicle.fdm import InitialState
+from swarmlink.parts.vehicle.node import make_node
 
 
 class FakeMonotonic:

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmlink.contour import Contour
 from swarmlink.errors import ContourError
-from swarmlink.geo import LocalFrame
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.geo import LocalFrame
 
 K = 1000
 R = 150.0  # circle radius, m

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from swarmlink import forces
-from swarmlink.contour import Contour
+from swarmlink.laws import forces
+from swarmlink.laws.contour import Contour
 
 RTOL = 1e-9  # both sides compute the same sums in float64; 1e-9 leaves room for summation order
 

@@ -5,10 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from swarmlink import metrics
-from swarmlink.contour import Contour
 from swarmlink.errors import ParameterError
-from swarmlink.formation import (
+from swarmlink.laws import metrics
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import (
     STAGE_COHESIVE,
     STAGE_FORMATION,
     STAGE_FROZEN,
@@ -18,8 +18,8 @@ from swarmlink.formation import (
     PeerTable,
     check_step,
 )
-from swarmlink.refsim import FreeFall, Glide, Realism, RefSimConfig, simulate
 from swarmlink.reproduce import ch3, ch4
+from swarmlink.reproduce.refsim import FreeFall, Glide, Realism, RefSimConfig, simulate
 
 CIRCLE = Contour.appendix_i(2, 1, 0.0, 100)  # radius 100 m about 0
 P = FormationParams(k_A1=0.01, k_A2=0.01, k_R2=1e3, k_M=1e4, k_F=20.0, m=1.0)
@@ -205,7 +205,7 @@ def test_vertical_free_fall_matches_4_3_33():
     cfg = ch4.single_target(False)
     res = simulate(cfg)
     t_land = res.touchdowns[0].t_s
-    from swarmlink import analysis
+    from swarmlink.laws import analysis
 
     t_exact = analysis.free_fall_time(
         4500.0, FreeFall().m, FreeFall().rho, FreeFall().A_r, FreeFall().C_d

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from swarmlink.geo import LocalFrame
+from swarmlink.laws.geo import LocalFrame
 
 
 def test_round_trip_and_scale():

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from swarmlink.adapters.mavlink.codec import MAVLINK_V2_MAGIC, DatagramParser, Encoder, mavlink
 from swarmlink.errors import ParameterError
-from swarmlink.mavlink.codec import MAVLINK_V2_MAGIC, DatagramParser, Encoder, mavlink
 
 
 def heartbeat() -> mavlink.MAVLink_message:

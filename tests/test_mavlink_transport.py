@@ -6,8 +6,8 @@ from collections.abc import Iterator
 
 import pytest
 
+from swarmlink.adapters.mavlink.transport import MemoryHub, Transport, UdpTransport, parse_udp_url
 from swarmlink.errors import ParameterError
-from swarmlink.mavlink.transport import MemoryHub, Transport, UdpTransport, parse_udp_url
 
 
 @pytest.fixture(params=["udp", "memory"])

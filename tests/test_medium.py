@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from firmware_sim.medium import ChannelParams, Medium, prr_oqpsk
-from swarmlink import power as pw
 from swarmlink.errors import ParameterError
+from swarmlink.laws import power as pw
+from swarmlink.laws.channel import ChannelParams, Medium, prr_oqpsk
 
 
 def _medium(n: int = 6, **kw) -> Medium:

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from swarmlink import metrics
-from swarmlink.contour import Contour
+from swarmlink.laws import metrics
+from swarmlink.laws.contour import Contour
 
 SQUARE = Contour([0j, 1000 + 0j, 1000 + 1000j, 1000j])
 

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from swarmlink import power as pw
 from swarmlink.errors import ParameterError
+from swarmlink.laws import power as pw
 
 
 def test_r_t_bound_is_the_thesis_0_1333() -> None:

@@ -18,10 +18,10 @@ import can
 import numpy as np
 import pytest
 
-from firmware_sim import table53
-from swarmlink.can import FRAME_ID_MASK, database, decode, encode, frame_id
-from swarmlink.can.bus import open_bus, remote_spec
+from swarmlink.adapters.can import FRAME_ID_MASK, database, decode, encode, frame_id
+from swarmlink.adapters.can.bus import open_bus, remote_spec
 from swarmlink.errors import ProtocolError
+from swarmlink.parts.radio import table53
 from swarmlink.procutil import first_line
 
 Spawn = Callable[..., tuple[subprocess.Popen[str], str]]
@@ -33,7 +33,7 @@ def spawn() -> Iterator[Spawn]:
     children: list[subprocess.Popen[str]] = []
 
     def start(*args: str, stderr: int = subprocess.DEVNULL) -> tuple[subprocess.Popen[str], str]:
-        p = subprocess.Popen([sys.executable, "-m", "firmware_sim", *args],
+        p = subprocess.Popen([sys.executable, "-m", "swarmlink.parts.radio", *args],
                              stdout=subprocess.PIPE, stderr=stderr, text=True)
         children.append(p)
         return p, first_line(p, STARTUP_S)
@@ -301,7 +301,7 @@ def test_radio_host_and_hub_outlive_a_dead_bus_server_with_a_clear_error(
     common = ("--scenario", "default", "--units", "3", "--bus", spec)
     counters = tmp_path / "hub.json"
     procs = [
-        subprocess.Popen([sys.executable, "-m", "swarmlink.radiohost", *common],
+        subprocess.Popen([sys.executable, "-m", "swarmlink.parts.radio.host", *common],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
         subprocess.Popen([sys.executable, "-m", "swarmlink.hub", *common, "--counters",
                           str(counters)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from firmware_sim.cli import main, parse_ids
-from swarmlink.can import decode
-from swarmlink.can.bus import open_bus
+from swarmlink.adapters.can import decode
+from swarmlink.adapters.can.bus import open_bus
 from swarmlink.errors import ParameterError
+from swarmlink.parts.radio.cli import main, parse_ids
 
 
 def test_parse_ids() -> None:

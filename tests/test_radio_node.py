@@ -8,13 +8,14 @@ import can
 import numpy as np
 import pytest
 
-from firmware_sim import cc2420, table53
-from firmware_sim.air import Air
-from firmware_sim.loop import Router, run_lockstep
-from firmware_sim.medium import ChannelParams, Medium
-from firmware_sim.node import NodeConfig, RadioNode
-from swarmlink.can import TOOL_NODE_ID, decode, encode
+from swarmlink.adapters.can import TOOL_NODE_ID, decode, encode
 from swarmlink.errors import ParameterError
+from swarmlink.laws import cc2420
+from swarmlink.laws.channel import ChannelParams, Medium
+from swarmlink.parts.radio import table53
+from swarmlink.parts.radio.air import Air
+from swarmlink.parts.radio.loop import Router, run_lockstep
+from swarmlink.parts.radio.node import NodeConfig, RadioNode
 
 
 def _steady_error_db(node: RadioNode, last: int = 100) -> float:
@@ -177,7 +178,7 @@ def test_a_noisy_medium_draws_each_report_afresh() -> None:
 def test_serve_records_what_it_reads_and_sends_but_not_a_failed_send() -> None:
     """On a real python-can virtual bus. A send failure cannot be provoked on it, so that one
     path is a stand-in: ``send`` raises CanError for one frame ID, as a full TX queue would."""
-    from firmware_sim.loop import serve
+    from swarmlink.parts.radio.loop import serve
 
     class Echo:  # answers every frame with one frame that goes out and one that fails
         def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]:

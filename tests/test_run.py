@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from swarmlink import metrics, scenario
-from swarmlink.can import decode
+from swarmlink import scenario
+from swarmlink.adapters.can import decode
+from swarmlink.laws import metrics
 from swarmlink.orchestrator import KEEP_UP_RATIO, run_fast
 from swarmlink.processes import run_sitl
 

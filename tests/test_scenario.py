@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from swarmlink import scenario
-from swarmlink.analysis import suggest_params, thesis_damping
 from swarmlink.errors import ScenarioError
-from swarmlink.geo import LocalFrame
+from swarmlink.laws.analysis import suggest_params, thesis_damping
+from swarmlink.laws.geo import LocalFrame
 
 ORIGIN = """
 [origin]

@@ -8,11 +8,11 @@ import math
 import pymap3d
 import pytest
 
-from sitl.autopilot import Mode, VelocitySetpoint, wrap_pi
-from sitl.fdm import MINISGS_ENVELOPE, InitialState
-from sitl.node import SitlNode, make_node
-from swarmlink.clock import StepClock
-from swarmlink.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.parts.clock import StepClock
+from swarmlink.parts.vehicle.autopilot import Mode, VelocitySetpoint, wrap_pi
+from swarmlink.parts.vehicle.fdm import MINISGS_ENVELOPE, InitialState
+from swarmlink.parts.vehicle.node import SitlNode, make_node
 
 M = mavlink
 VEL_ONLY = 0b0000_1111_1100_0111  # use vx, vy only
@@ -232,7 +232,7 @@ def test_another_jsbsim_model_loads_with_an_estimated_envelope_and_glides() -> N
 
 
 def test_sink_rate_is_measured_for_minisgs_only():
-    from sitl.fdm import sink_rate_m_s
+    from swarmlink.parts.vehicle.fdm import sink_rate_m_s
 
     assert sink_rate_m_s("minisgs", 12.0) == 0.94
     assert sink_rate_m_s("minisgs", 11.0) == pytest.approx((0.54 + 0.94) / 2)

@@ -9,9 +9,9 @@ from collections.abc import Iterator
 import pytest
 from pymavlink import mavutil
 
-from sitl.launch import SitlProcess
-from sitl.vehicle import MAV_CMD_SIM_STEP
-from swarmlink.mavlink.codec import mavlink
+from swarmlink.adapters.mavlink.codec import mavlink
+from swarmlink.parts.vehicle.endpoint import MAV_CMD_SIM_STEP
+from swarmlink.parts.vehicle.launch import SitlProcess
 
 M = mavlink
 WAIT_S = 20.0  # generous real-time bound on a loaded machine; never asserted as a speed
@@ -70,10 +70,10 @@ def test_in_process_clock_advance_drives_a_sitl_thread_on_a_real_socket() -> Non
     """The orchestrator's other option: one process, SITL loop in a thread, ``advance(dt)``."""
     import threading
 
-    from sitl.cli import build_parser, make_server
-    from swarmlink.clock import StepClock
-    from swarmlink.mavlink.codec import DatagramParser, Encoder
-    from swarmlink.mavlink.transport import UdpTransport
+    from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder
+    from swarmlink.adapters.mavlink.transport import UdpTransport
+    from swarmlink.parts.clock import StepClock
+    from swarmlink.parts.vehicle.cli import build_parser, make_server
 
     clock = StepClock()
     server = make_server(build_parser().parse_args(["--port", "0"]), clock=clock)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.launch import SitlProcess
+from swarmlink.parts.vehicle.launch import SitlProcess
 
 MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
 

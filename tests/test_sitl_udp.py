@@ -16,11 +16,11 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from sitl.cli import BASE_PORT, instance_port
-from sitl.launch import SitlProcess, SitlStartError
-from sitl.vehicle import MAV_CMD_SIM_STEP
-from swarmlink.mavlink.codec import DatagramParser, Encoder, mavlink
-from swarmlink.mavlink.transport import UdpTransport
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.parts.vehicle.cli import BASE_PORT, instance_port
+from swarmlink.parts.vehicle.endpoint import MAV_CMD_SIM_STEP
+from swarmlink.parts.vehicle.launch import SitlProcess, SitlStartError
 
 M = mavlink
 WAIT_S = 20.0  # generous real-time bound for a loaded 2-core machine; never asserted as a speed
@@ -222,7 +222,7 @@ def test_flood_of_bad_datagrams_is_counted_and_survived(tmp_path: Path) -> None:
 def test_bad_cli_arguments_exit_2_naming_the_problem(
     argv: list[str], reason: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from sitl.cli import main
+    from swarmlink.parts.vehicle.cli import main
 
     assert main([*argv, "--port", "0"]) == 2
     assert reason in capsys.readouterr().err

@@ -10,14 +10,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sitl.autopilot import (
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.parts.vehicle.autopilot import (
     AircraftState,
     AttitudeSetpoint,
     Mode,
     PositionSetpoint,
     VelocitySetpoint,
 )
-from sitl.vehicle import (
+from swarmlink.parts.vehicle.endpoint import (
     MAV_CMD_SIM_STEP,
     ParamChanged,
     SetpointReceived,
@@ -25,7 +26,6 @@ from sitl.vehicle import (
     VehicleEndpoint,
     VehicleTelemetry,
 )
-from swarmlink.mavlink.codec import DatagramParser, Encoder, mavlink
 
 HOME = (47.0, 8.0, 400.0)  # lat, lon, ground AMSL
 GCS = ("127.0.0.1", 14550)

@@ -12,12 +12,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import analysis, forces, metrics
-from ..contour import Contour
-from ..formation import Area, FormationParams
-from ..refsim import AddUnits, RefSimConfig, RefSimResult, RemoveUnits, ShapeChange, simulate
-from . import Result, run
-from .plots import draw_paths, draw_series, new_figure, save
+from swarmlink.laws import analysis, forces, metrics
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import Area, FormationParams
+from swarmlink.reproduce import Result, run
+from swarmlink.reproduce.plots import draw_paths, draw_series, new_figure, save
+from swarmlink.reproduce.refsim import (
+    AddUnits,
+    RefSimConfig,
+    RefSimResult,
+    RemoveUnits,
+    ShapeChange,
+    simulate,
+)
 
 DT_S = 0.05  # chosen time step, s (unstated in the thesis)
 M_KG = 1.0  # chosen mass, kg (unstated in chapter 3)

@@ -14,11 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import analysis, metrics
-from ..contour import Contour
-from ..errors import ParameterError
-from ..formation import Area, FormationParams
-from ..refsim import (
+from swarmlink.errors import ParameterError
+from swarmlink.laws import analysis, metrics
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import Area, FormationParams
+from swarmlink.reproduce import Result, run
+from swarmlink.reproduce.plots import draw_paths, new_figure, save
+from swarmlink.reproduce.refsim import (
     AddUnits,
     FreeFall,
     Realism,
@@ -28,8 +30,6 @@ from ..refsim import (
     ShapeChange,
     simulate,
 )
-from . import Result, run
-from .plots import draw_paths, new_figure, save
 
 DT_S = 0.05
 M_KG = 100.0  # §4.5

@@ -12,11 +12,12 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from firmware_sim import cc2420, table53
-from firmware_sim.loop import Router, run_lockstep
-from firmware_sim.medium import ChannelParams, Medium
-from firmware_sim.node import RadioNode
-from swarmlink import power as pw
+from swarmlink.laws import cc2420
+from swarmlink.laws import power as pw
+from swarmlink.laws.channel import ChannelParams, Medium
+from swarmlink.parts.radio import table53
+from swarmlink.parts.radio.loop import Router, run_lockstep
+from swarmlink.parts.radio.node import RadioNode
 from swarmlink.reproduce import Result, run
 from swarmlink.reproduce.plots import save
 

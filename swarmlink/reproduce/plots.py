@@ -10,8 +10,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from ..contour import Contour
-from ..refsim import RefSimResult
+from swarmlink.laws.contour import Contour
+from swarmlink.reproduce.refsim import RefSimResult
 
 
 def new_figure(

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import matplotlib
 
-from . import Result, Run, load_runs
+from swarmlink.reproduce import Result, Run, load_runs
 
 
 def select(only: Iterable[str] | None) -> list[Run]:

@@ -1,0 +1,95 @@
+"""Bus factory over python-can configuration, and the loopback bus server.
+
+A bus is named by one string, ``interface:channel``:
+
+* ``virtual:NAME`` — python-can's in-process virtual bus (one process, tests; fast mode calls
+  the radio endpoints directly);
+* ``remote:127.0.0.1:PORT`` (or ``remote:ws://127.0.0.1:PORT/``) — python-can-remote across
+  processes through the server that :func:`make_server` starts (``swarmlink-radio bus``);
+* ``socketcan:can0`` — a real or vcan interface where the host has SocketCAN.
+
+python-can-remote was chosen because it is a plain python-can interface (``interface="remote"``,
+registered by its entry point), its server is a stdlib HTTP/WebSocket server we can bind to
+127.0.0.1 with an OS-chosen port, and the server fans frames out through python-can's own virtual
+bus, so every client sees every other client's frames and never its own, as on a wire.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import can
+from can_remote import RemoteServer
+from can_remote.websocket import WebsocketClosed
+
+from swarmlink.adapters.can import FRAME_ID_MASK, frame_id
+from swarmlink.errors import ParameterError
+
+INTERFACES = ("virtual", "remote", "socketcan")
+SERVER_CHANNEL = "swarmlink"  # the server-side virtual channel every remote client joins
+LOOPBACK = "127.0.0.1"
+# What a bus raises when its transport goes away (server killed, socket reset): the peer is dead
+TRANSPORT_ERRORS: tuple[type[Exception], ...] = (OSError, can.CanError, WebsocketClosed)
+
+
+def parse_spec(spec: str) -> tuple[str, str]:
+    """Split ``interface:channel``; raises ParameterError naming what was expected."""
+    interface, sep, channel = spec.partition(":")
+    if not sep or not channel or interface not in INTERFACES:
+        raise ParameterError(
+            f"bus {spec!r}: expected 'virtual:NAME', 'remote:127.0.0.1:PORT' or 'socketcan:IFACE'"
+        )
+    if interface == "remote" and "://" not in channel:
+        channel = f"ws://{channel}/"
+    return interface, channel
+
+
+def open_bus(spec: str, receive: Sequence[str] | None = None) -> can.BusABC:
+    """Open the python-can bus named by ``spec`` (see the module docstring).
+
+    ``receive`` names the DBC frames this client reads (any source node); ``()`` reads none and
+    None everything. They become python-can ``can_filters``, which a remote client hands to the
+    server, so frames nobody asked for never cross the socket: with N radios the mesh sends ~3N
+    frames per packet, and N agents that only send had every one of them encoded and pushed to
+    them.
+    """
+    interface, channel = parse_spec(spec)
+    filters = None if receive is None else receive_filters(receive)
+    try:
+        return can.Bus(interface=interface, channel=channel, can_filters=filters)
+    except (OSError, can.CanError) as err:
+        raise can.CanInitializationError(f"bus {spec!r}: cannot open: {err}") from err
+
+
+def shutdown(bus: can.BusABC) -> None:
+    """Close a bus whose server may be gone: a dead socket is not an error at shutdown."""
+    try:
+        bus.shutdown()
+    except TRANSPORT_ERRORS:
+        can.BusABC.shutdown(bus)  # mark it shut, or its __del__ retries on the dead socket
+
+
+def receive_filters(names: Sequence[str]) -> list[dict[str, int | bool]]:
+    """python-can filters that pass DBC frames ``names`` from every node and nothing else."""
+    if not names:  # node ID 0 is reserved, so this matches no frame that can be sent
+        return [{"can_id": frame_id("RADIO_CONFIG", 1) & FRAME_ID_MASK, "can_mask": 0x1FFFFFFF,
+                 "extended": True}]
+    return [
+        {"can_id": frame_id(n, 1) & FRAME_ID_MASK, "can_mask": FRAME_ID_MASK, "extended": True}
+        for n in names
+    ]
+
+
+def make_server(host: str = LOOPBACK, port: int = 0) -> RemoteServer:
+    """A python-can-remote server (not yet serving) bound to host:port; port 0 = OS-chosen.
+
+    Read the bound port from ``server.server_port``; run it with ``serve_forever()``.
+    """
+    if not (0 <= port <= 65535):
+        raise ParameterError(f"port={port}: expected 0..65535")
+    return RemoteServer(host, port, channel=SERVER_CHANNEL, interface="virtual")
+
+
+def remote_spec(port: int, host: str = LOOPBACK) -> str:
+    """The ``open_bus`` spec of a server at host:port."""
+    return f"remote:{host}:{port}"

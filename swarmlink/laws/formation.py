@@ -1,0 +1,369 @@
+"""The two-stage (+ freeze) formation controller of §4.2 as a small state machine over numpy arrays.
+
+Every unit runs the same law (decentralised, homogeneous). Per area the controller is
+
+* stage 1, cohesive: ``U_1 = F_A1 + F_M − F_F`` (4.2.9), attraction always on, towards the stage-1
+  circle's centre, until every unit of the area is inside that circle;
+* stage 2: ``U_2 = F̃_A2 + F_R2 + F_M − F_F`` (4.2.10, 4.4.5), the chapter-3 controller; it never
+  switches back (Remark 4.2.1);
+* freeze (§4.4.2, optional): once the first unit descends to ``freeze_alt_m`` the formation forces
+  stop and only damping acts, so units that land early do not cause a redistribution.
+
+Obstacle forces (4.4.6) add in every stage; the sum is saturated at ``F_max`` (4.4.2).
+
+Knowledge of peers may be partial: ``known[i, j]`` is where unit i last heard unit j. The stage switch
+is then decided per unit on what it knows, and the switch spreads with the messages: the rule is in
+:meth:`Formation.update_stage`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import numpy.typing as npt
+
+from swarmlink.errors import ParameterError
+from swarmlink.laws import forces
+from swarmlink.laws.contour import Contour
+
+#: Stage numbers as the thesis counts them; FROZEN is the optional third stage of §4.4.2.
+STAGE_COHESIVE, STAGE_FORMATION, STAGE_FROZEN = 1, 2, 3
+
+
+@dataclass(frozen=True)
+class FormationParams:
+    """Weights of one area's controller, in the thesis' names (§4.2, §4.4; SI units).
+
+    For the chapter-3 single-stage controller set ``two_stage=False``; then k_A2, k_R2, k_M, k_F are
+    the chapter's k_a, k_r, k_m, k_f.
+    """
+
+    k_A1: float  # stage-1 attraction weight (4.2.11), N/m²
+    k_A2: float  # stage-2 attraction weight (4.2.12 / 4.4.5)
+    k_R2: float  # contour repulsion weight (4.2.13)
+    k_M: float  # inter-member repulsion weight (4.2.14 / 4.4.1)
+    k_F: float  # damping, N·s/m (4.2.15); the thesis uses 2√(m k_A1 l(γ)) + 1
+    m: float = 1.0  # mass of the unit (or of its reference point), kg
+    k_AC: float = 0.0  # anti-chattering weight (4.4.5); 0 gives the plain F_A2
+    k_O: float = 0.0  # obstacle weight (4.4.6)
+    d_0: float = 0.0  # operational diameter, m (4.4.1); 0 gives the point law 3.1.10
+    d_c: float = math.inf  # sensing / communication range for F_M, m (4.4.8)
+    F_max: float = math.inf  # actuator limit, N (4.4.2); realistic runs: m · 2 g
+    two_stage: bool = True
+
+    def __post_init__(self) -> None:
+        for key in ("k_A1", "k_A2", "k_R2", "k_M", "k_F", "k_AC", "k_O", "d_0"):
+            val = getattr(self, key)
+            if not isinstance(val, int | float) or not math.isfinite(val) or val < 0:
+                raise ParameterError(f"FormationParams.{key}={val!r}: expected a finite number ≥ 0")
+        if not (isinstance(self.m, int | float) and math.isfinite(self.m) and self.m > 0):
+            raise ParameterError(f"FormationParams.m={self.m!r}: expected a mass > 0 kg")
+        for key in ("d_c", "F_max"):
+            val = getattr(self, key)
+            if not isinstance(val, int | float) or math.isnan(val) or val <= 0:
+                raise ParameterError(f"FormationParams.{key}={val!r}: expected > 0 (inf for none)")
+        if self.d_0 >= self.d_c:
+            raise ParameterError(f"FormationParams.d_0={self.d_0!r} must be below d_c={self.d_c!r}")
+
+    def with_(self, **changes: object) -> FormationParams:
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Area:
+    """A deployment area: its contour, its controller and, optionally, a stage-1 circle by hand."""
+
+    contour: Contour
+    params: FormationParams
+    stage1_circle: tuple[complex, float] | None = None  # default: Contour.stage1_circle
+
+    @property
+    def circle(self) -> tuple[complex, float]:
+        return self.stage1_circle if self.stage1_circle is not None else self.contour.stage1_circle
+
+
+@dataclass
+class Formation:
+    """Controller state for a swarm over one or more areas.
+
+    ``assignment[i]`` is the area index of unit i, or -1 once the unit is lost or has landed; units
+    are added with :meth:`add_units`. ``stage[i]`` is what unit i's controller runs.
+    """
+
+    areas: list[Area]
+    assignment: np.ndarray
+    obstacles: Sequence[Contour] = ()
+    freeze_alt_m: float | None = None
+    switch_quorum: float = 1.0  # fraction of an area's units a unit must know to decide the switch
+    stage: np.ndarray = field(init=False)
+    frozen: bool = field(init=False, default=False)
+
+    def __post_init__(self) -> None:
+        if not self.areas:
+            raise ParameterError("Formation.areas: need at least one area")
+        self.assignment = np.asarray(self.assignment, dtype=int).copy()
+        if self.assignment.ndim != 1 or self.assignment.size == 0:
+            raise ParameterError("Formation.assignment: need at least one unit (N = 0 given)")
+        bad = (self.assignment < -1) | (self.assignment >= len(self.areas))
+        if bad.any():
+            raise ParameterError(
+                f"Formation.assignment[{int(np.flatnonzero(bad)[0])}] is not an area index "
+                f"(0..{len(self.areas) - 1}) or -1"
+            )
+        if not 0 < self.switch_quorum <= 1:
+            raise ParameterError(f"switch_quorum={self.switch_quorum!r}: expected in (0, 1]")
+        self.stage = np.array([self._initial_stage(a) for a in self.assignment], dtype=np.int8)
+
+    @classmethod
+    def single(
+        cls, contour: Contour, params: FormationParams, n_units: int, **kw: object
+    ) -> Formation:
+        if n_units < 1:
+            raise ParameterError(f"n_units={n_units!r}: expected at least one unit")
+        return cls([Area(contour, params)], np.zeros(int(n_units), int), **kw)  # type: ignore[arg-type]
+
+    def _initial_stage(self, area: int) -> int:
+        if area < 0:
+            return STAGE_FORMATION
+        return STAGE_COHESIVE if self.areas[area].params.two_stage else STAGE_FORMATION
+
+    @property
+    def n_units(self) -> int:
+        return int(self.assignment.size)
+
+    @property
+    def active(self) -> np.ndarray:
+        return self.assignment >= 0
+
+    # --- disturbances (§4.5.4, §4.5.5) -----------------------------------------------------------
+    def set_contour(
+        self, area: int, contour: Contour, params: FormationParams | None = None
+    ) -> None:
+        """Shape change in flight: units already in stage 2 stay there and re-distribute."""
+        old = self.areas[area]
+        self.areas[area] = Area(contour, params or old.params, None)
+
+    def add_units(self, area: int, count: int) -> np.ndarray:
+        """New units join ``area``; they enter the stage that area's units are already in."""
+        if not 0 <= area < len(self.areas) or count < 1:
+            raise ParameterError(f"add_units(area={area!r}, count={count!r}): bad area or count")
+        members = self.assignment == area
+        stage = int(self.stage[members].max()) if members.any() else self._initial_stage(area)
+        ids = np.arange(self.n_units, self.n_units + count)
+        self.assignment = np.r_[self.assignment, np.full(count, area)]
+        self.stage = np.r_[self.stage, np.full(count, stage, dtype=np.int8)]
+        return ids
+
+    def remove_units(self, ids: npt.ArrayLike) -> None:
+        """Units lost or landed leave the formation; the rest re-distribute."""
+        self.assignment[np.asarray(ids, dtype=int)] = -1
+
+    # --- the controller --------------------------------------------------------------------------
+    def update_stage(
+        self,
+        z: np.ndarray,
+        alt_m: np.ndarray | None = None,
+        known: np.ndarray | None = None,
+        known_mask: np.ndarray | None = None,
+        rows: np.ndarray | None = None,
+    ) -> None:
+        """Latch stage 1 → 2 and enter freeze; with ``rows``, decide only for those units (an agent
+        decides for itself on what it knows).
+
+        Rule (Remark 4.2.1 made decentralised): unit i of area a switches when every unit of a it
+        knows of — itself included — is inside the stage-1 circle and it knows at least
+        ``switch_quorum`` of the area's units; or when a unit it knows of has switched already (the
+        stage travels with the position). With full knowledge every unit of the area switches on
+        the same step: the thesis' swarm-wide event. Freeze is entered swarm-wide when any active
+        unit is at or below ``freeze_alt_m``.
+        """
+        act = self.active
+        if self.freeze_alt_m is not None and alt_m is not None and not self.frozen:
+            if np.any(np.asarray(alt_m)[act] <= self.freeze_alt_m):
+                self.frozen = True
+                self.stage[:] = STAGE_FROZEN
+        if known is not None and known_mask is None:
+            known_mask = np.ones(known.shape, bool)
+        new_stage = self.stage.copy()
+        for a, area in enumerate(self.areas):
+            members = self.assignment == a
+            cand = np.flatnonzero(members & (self.stage == STAGE_COHESIVE))
+            if rows is not None:
+                cand = np.intersect1d(cand, rows)
+            if cand.size == 0:
+                continue
+            centre, radius = area.circle
+            if known is None:  # full knowledge: one swarm-wide decision for the area
+                if np.all(np.abs(z[members] - centre) <= radius):
+                    new_stage[cand] = STAGE_FORMATION
+                continue
+            for i in cand:
+                mask = np.array(known_mask[i], bool) & members
+                mask[i] = True
+                pos = np.array(known[i], dtype=np.complex128)
+                pos[i] = z[i]
+                heard_stage2 = np.any(self.stage[mask] >= STAGE_FORMATION)
+                quorum = mask.sum() >= self.switch_quorum * members.sum()
+                inside = np.all(np.abs(pos[mask] - centre) <= radius)
+                if heard_stage2 or (quorum and inside):
+                    new_stage[i] = STAGE_FORMATION
+        self.stage = new_stage
+
+    def control(
+        self,
+        z: npt.ArrayLike,
+        v: npt.ArrayLike,
+        *,
+        alt_m: npt.ArrayLike | None = None,
+        known: np.ndarray | None = None,
+        known_mask: np.ndarray | None = None,
+        update: bool = True,
+        rows: npt.ArrayLike | None = None,
+    ) -> np.ndarray:
+        """u_i for every unit (complex N), or only for ``rows``; zero for the others and for units
+        that left. Updates the stage latch first.
+
+        ``z``/``v`` are each unit's own measured position and velocity; ``known``/``known_mask``
+        what each unit knows of the others (full knowledge if omitted).
+        """
+        z = forces._check_z(z)
+        v = forces._check_z(v, "v")
+        n = self.n_units
+        if z.size != n or v.size != n:
+            raise ParameterError(f"z and v: expected {n} units, got {z.size} and {v.size}")
+        alt = None if alt_m is None else np.asarray(alt_m, float)
+        sel = None if rows is None else np.asarray(rows, dtype=int).ravel()
+        if update:
+            self.update_stage(z, alt, known, known_mask, sel)
+        u = np.zeros(n, dtype=np.complex128)
+        act = self.active
+        if not act.any():
+            return u
+        peer_mask = None
+        if known is not None:
+            peer_mask = (
+                np.ones((n, n), bool) if known_mask is None else np.asarray(known_mask, bool)
+            )
+            peer_mask = peer_mask & act[None, :]
+        for a, area in enumerate(self.areas):
+            idx = np.flatnonzero(self.assignment == a)
+            if sel is not None:
+                idx = np.intersect1d(idx, sel)
+            if idx.size == 0:
+                continue
+            p = area.params
+            u[idx] = self._area_control(area, idx, z, v, act, known, peer_mask)
+            u[idx] -= forces.damping(v[idx], p.k_F)
+            for obs in self.obstacles:
+                u[idx] += forces.obstacle(z[idx], obs, p.k_O)
+            if math.isfinite(p.F_max):
+                u[idx] = forces.saturate(u[idx], p.F_max)
+        return u
+
+    def _area_control(
+        self,
+        area: Area,
+        idx: np.ndarray,
+        z: np.ndarray,
+        v: np.ndarray,
+        act: np.ndarray,
+        known: np.ndarray | None,
+        peer_mask: np.ndarray | None,
+    ) -> np.ndarray:
+        p = area.params
+        out = np.zeros(idx.size, dtype=np.complex128)
+        if self.frozen:
+            return out
+        zi = z[idx]
+        # F_M over every other active unit of any area, as unit i knows them
+        if known is None:
+            sub = np.flatnonzero(act)
+            fm_all = forces.inter_member(z[sub], p.k_M, p.d_0, p.d_c)
+            pos = np.searchsorted(sub, idx)
+            out += fm_all[pos]
+        else:
+            out += forces.inter_member(z, p.k_M, p.d_0, p.d_c, known=known, known_mask=peer_mask)[
+                idx
+            ]
+        stage = self.stage[idx]
+        s1 = stage == STAGE_COHESIVE
+        if s1.any():
+            centre, _ = area.circle
+            out[s1] += forces.attraction(
+                zi[s1], area.contour, p.k_A1, np.zeros(s1.sum(), np.int8), toward=centre
+            )
+        s2 = ~s1
+        if s2.any():
+            n = area.contour.winding_number(zi[s2])
+            out[s2] += forces.anti_chattering_attraction(zi[s2], area.contour, p.k_A2, p.k_AC, n)
+            out[s2] += forces.contour_repulsion(zi[s2], area.contour, p.k_R2, n)
+        return out
+
+
+def integrate(
+    z: np.ndarray, v: np.ndarray, u: np.ndarray, m: float | np.ndarray, dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of m z̈ = u (3.1.2) by semi-implicit (symplectic) Euler: v += u/m·dt, then z += v·dt.
+
+    First order, but it keeps the damped oscillator's energy decay right; stable while
+    dt < 2m/k_F for the damping alone (check with :func:`check_step`).
+    """
+    v_new = v + (u / m) * dt_s
+    return z + v_new * dt_s, v_new
+
+
+def check_step(params: FormationParams, dt_s: float) -> None:
+    """Reject a time step too coarse for the damping to stay stable (dt < m/k_F, half the limit)."""
+    if not (math.isfinite(dt_s) and dt_s > 0):
+        raise ParameterError(f"dt_s={dt_s!r}: expected a time step > 0 s")
+    if params.k_F > 0 and dt_s >= params.m / params.k_F:
+        raise ParameterError(
+            f"dt_s={dt_s!r} is too coarse for k_F={params.k_F!r}, m={params.m!r}: "
+            f"need dt_s < m/k_F = {params.m / params.k_F:.4g} s"
+        )
+
+
+@dataclass
+class PeerTable:
+    """What each unit last heard of each other unit: position and time heard (stages travel
+    separately: refsim's units read each other's true stage).
+
+    The reference simulator's view of the swarm through a lossy network (§5; DESIGN "Radio and
+    formation are one loop"); :meth:`view` turns it into the ``known``/``known_mask`` the
+    controller takes. Agents keep their own peers from MAVLink (``swarmlink.agent``).
+    """
+
+    n_units: int
+    age_limit_s: float
+    z: np.ndarray = field(init=False)
+    heard_s: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.n_units < 1:
+            raise ParameterError(f"PeerTable.n_units={self.n_units!r}: expected ≥ 1")
+        if not self.age_limit_s > 0:
+            raise ParameterError(f"PeerTable.age_limit_s={self.age_limit_s!r}: expected > 0 s")
+        self.z = np.zeros((self.n_units, self.n_units), np.complex128)
+        self.heard_s = np.full((self.n_units, self.n_units), -np.inf)
+
+    def grow(self, n_units: int) -> None:
+        extra = n_units - self.n_units
+        if extra <= 0:
+            return
+        self.z = np.pad(self.z, ((0, extra), (0, extra)))
+        self.heard_s = np.pad(self.heard_s, ((0, extra), (0, extra)), constant_values=-np.inf)
+        self.n_units = n_units
+
+    def hear(self, delivered: np.ndarray, z_sent: np.ndarray, now_s: float) -> None:
+        """``delivered[i, j]``: unit i received unit j's position ``z_sent[j]`` at ``now_s``."""
+        d = np.asarray(delivered, bool)
+        self.z = np.where(d, np.asarray(z_sent)[None, :], self.z)
+        self.heard_s = np.where(d, now_s, self.heard_s)
+
+    def view(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
+        mask = (now_s - self.heard_s) <= self.age_limit_s
+        np.fill_diagonal(mask, False)
+        return self.z, mask

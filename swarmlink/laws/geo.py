@@ -1,0 +1,155 @@
+"""WGS-84 latitude/longitude/altitude <-> local East-North-Up metres about a scenario origin.
+
+The laws work in a flat local frame (x east, y north, metres; z = x + iy in the thesis' complex
+notation). The geodesy is pymap3d's (geodetic2ecef on WGS-84); we only keep the origin's half of
+geodetic2enu and invert it by Newton's method, because pymap3d's per-call cost was a fifth of fast
+mode's run time (agents and SITLs convert every control tick). For that reason one point takes
+geodetic2ecef's formula in math floats, with no numpy call per step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import numpy.typing as npt
+import pymap3d
+
+from swarmlink.errors import ParameterError
+
+ArrayLike = npt.ArrayLike
+WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
+#: Newton steps of LocalFrame.to_geodetic (each shrinks the error ~distance/Earth radius: 600× at
+#: 10 km); a point still off by more than NEWTON_TOL_M (near a pole, say) goes to pymap3d's inverse
+NEWTON_STEPS = 3
+NEWTON_TOL_M = 1e-6
+
+
+def _geodetic2ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+    """pymap3d.geodetic2ecef (WGS-84) for one point, its formula line for line in math floats."""
+    a, b = WGS84.semimajor_axis, WGS84.semiminor_axis
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    n = a**2 / math.hypot(a * math.cos(lat), b * math.sin(lat))  # prime-vertical radius
+    return (
+        (n + alt_m) * math.cos(lat) * math.cos(lon),
+        (n + alt_m) * math.cos(lat) * math.sin(lon),
+        (n * (b / a) ** 2 + alt_m) * math.sin(lat),
+    )
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """An ENU tangent plane at ``(lat0_deg, lon0_deg, alt0_m)``; the scenario origin."""
+
+    lat0_deg: float
+    lon0_deg: float
+    alt0_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lat0_deg) and -90.0 <= self.lat0_deg <= 90.0):
+            raise ParameterError(f"origin lat0_deg={self.lat0_deg!r}: expected -90..90 degrees")
+        if not (math.isfinite(self.lon0_deg) and -180.0 <= self.lon0_deg <= 180.0):
+            raise ParameterError(f"origin lon0_deg={self.lon0_deg!r}: expected -180..180 degrees")
+        if not math.isfinite(self.alt0_m):
+            raise ParameterError(f"origin alt0_m={self.alt0_m!r}: expected a finite number")
+
+    @cached_property
+    def _ecef0(self) -> tuple[tuple[float, float, float], list[list[float]]]:
+        """The origin in ECEF and the ECEF → ENU rotation (rows east, north, up)."""
+        x0, y0, z0 = pymap3d.geodetic2ecef(self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84)
+        la, lo = math.radians(self.lat0_deg), math.radians(self.lon0_deg)
+        rot = np.array([
+            [-math.sin(lo), math.cos(lo), 0.0],
+            [-math.sin(la) * math.cos(lo), -math.sin(la) * math.sin(lo), math.cos(la)],
+            [math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la)],
+        ])  # fmt: skip
+        return (float(x0), float(y0), float(z0)), rot.tolist()
+
+    @cached_property
+    def _m_per_unit(self) -> tuple[float, float, float]:
+        """d(east, north, up)/d(lon°, lat°, alt m) at the origin: the Newton step of to_geodetic."""
+        h = 1e-4
+        e, n, u = self.to_local(
+            self.lat0_deg + np.array([0.0, h, 0.0]), self.lon0_deg + np.array([h, 0.0, 0.0]),
+            self.alt0_m + np.array([0.0, 0.0, 1.0]),
+        )
+        return float(e[0] / h), float(n[1] / h), float(u[2])
+
+    def to_local(
+        self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Geodetic -> (east_m, north_m, up_m) about the origin.
+
+        pymap3d's geodetic2ecef, then the origin's fixed rotation: what pymap3d.geodetic2enu
+        computes, without redoing the origin's half on every call. One point (what every control
+        tick converts) takes geodetic2ecef's formula in ``math`` floats: numpy's per-call cost
+        was most of the 5.7 µs.
+        """
+        if isinstance(lat_deg, float) and isinstance(lon_deg, float) and isinstance(alt_m, float | int):
+            x, y, z = _geodetic2ecef_point(lat_deg, lon_deg, float(alt_m))
+        else:
+            x, y, z = pymap3d.geodetic2ecef(
+                np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float),
+                ell=WGS84,
+            )
+        e, n, u = self._rotate(x, y, z)
+        return np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)
+
+    def _rotate(self, x: ArrayLike, y: ArrayLike, z: ArrayLike) -> tuple:
+        """ECEF -> ENU about the origin (floats stay floats, arrays stay arrays)."""
+        (x0, y0, z0), r = self._ecef0
+        dx, dy, dz = x - x0, y - y0, z - z0
+        return (
+            r[0][0] * dx + r[0][1] * dy,
+            r[1][0] * dx + r[1][1] * dy + r[1][2] * dz,
+            r[2][0] * dx + r[2][1] * dy + r[2][2] * dz,
+        )
+
+    def _point_to_local(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple:
+        """:meth:`to_local` of one point, floats in and out: to_geodetic's Newton steps."""
+        return self._rotate(*_geodetic2ecef_point(lat_deg, lon_deg, alt_m))
+
+    def to_geodetic(
+        self, east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(east_m, north_m, up_m) about the origin -> (lat_deg, lon_deg, alt_m).
+
+        Newton's method on :meth:`to_local` with the origin's Jacobian: each step shrinks the error
+        by about distance / Earth radius, so three steps reach 1 µm within 10 km, for one point in
+        a tenth of pymap3d.enu2geodetic's time. Points still more than
+        ``NEWTON_TOL_M`` off (far away, near a pole), or out of range (across a pole or the
+        antimeridian), are handed to pymap3d.enu2geodetic.
+        """
+        target = np.broadcast_arrays(
+            np.asarray(east_m, float), np.asarray(north_m, float), np.asarray(up_m, float)
+        )
+        if target[0].ndim == 0:  # one point: the same steps in floats (numpy costs per call)
+            te, tn, tu = (float(v) for v in target)
+            local = self._point_to_local
+        else:
+            te, tn, tu = target
+            local = self.to_local
+        je, jn, ju = self._m_per_unit
+        lon, lat, alt = self.lon0_deg + te / je, self.lat0_deg + tn / jn, self.alt0_m + tu / ju
+        for _ in range(NEWTON_STEPS):
+            e, n, u = local(lat, lon, alt)
+            lon, lat, alt = lon + (te - e) / je, lat + (tn - n) / jn, alt + (tu - u) / ju
+        e, n, u = local(lat, lon, alt)
+        off = np.maximum(np.maximum(abs(te - e), abs(tn - n)), abs(tu - u)) > NEWTON_TOL_M
+        off |= (abs(lat) > 90.0) | (abs(lon) > 180.0)  # across a pole or the antimeridian
+        lat, lon, alt = (np.array(v, float) for v in (lat, lon, alt))
+        if np.any(off):
+            ae, an, au = target
+            exact = pymap3d.enu2geodetic(
+                ae[off], an[off], au[off], self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
+            )
+            for v, x in zip((lat, lon, alt), exact, strict=True):
+                v[off] = x
+        return lat, lon, alt
+
+    def to_complex(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> np.ndarray:
+        """Geodetic -> z = east + i·north, the laws' position type."""
+        e, n, _ = self.to_local(lat_deg, lon_deg, self.alt0_m)
+        return e + 1j * n

@@ -1,0 +1,151 @@
+"""``swarmlink-sitl``: one JSBSim glider per process, a MAVLink 2 UDP server on 127.0.0.1.
+
+Ports derive from ``--instance I`` like ArduPilot SITL: system id I+1, UDP port BASE_PORT + 10·I
+(``--port`` overrides; 0 lets the OS choose). The bound address is printed first, as
+``swarmlink-sitl sysid=N udp=HOST:PORT``, so a parent process can read it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from collections.abc import Sequence
+
+from swarmlink.adapters.mavlink.transport import Transport, UdpTransport, parse_udp_url
+from swarmlink.errors import ParameterError
+from swarmlink.parts.clock import Clock, StepClock, WallClock
+from swarmlink.parts.vehicle.fdm import DEFAULT_AIRCRAFT, InitialState
+from swarmlink.parts.vehicle.node import SitlNode, make_node
+
+log = logging.getLogger("sitl")
+
+BASE_PORT = 5760  # ArduPilot SITL's SERIAL0 base port (there TCP), here the UDP server port
+PORT_STRIDE = 10  # ArduPilot SITL: instance I uses base + 10·I
+MAX_DRAIN = 256  # datagrams handled per loop turn, so a flood cannot stall the simulation
+MAX_SLEEP_S = 0.1  # longest socket wait (real s) when only an external step can wake us
+
+# Defaults: PX4 SITL's home (Zurich), 300 m above the terrain there.
+DEFAULT_LAT_DEG = 47.397742
+DEFAULT_LON_DEG = 8.545594
+DEFAULT_TERRAIN_M = 488.0
+DEFAULT_RELEASE_AGL_M = 300.0
+
+
+def instance_port(instance: int) -> int:
+    return BASE_PORT + PORT_STRIDE * instance
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="swarmlink-sitl",
+        description="JSBSim glider SITL that speaks MAVLink 2 like an autopilot.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--instance", type=int, default=0, help="system id = I+1, port = base+10·I")
+    p.add_argument("--port", type=int, default=None,
+                   help=f"UDP port (default {BASE_PORT} + {PORT_STRIDE}·instance; 0 = OS chooses)")
+    p.add_argument("--bind", default="127.0.0.1", help="address to bind")
+    p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                   help="also push the stream to this listener (repeatable)")
+    p.add_argument("--aircraft", default=DEFAULT_AIRCRAFT, help="JSBSim aircraft model name")
+    p.add_argument("--lat", type=float, default=DEFAULT_LAT_DEG, help="release latitude, deg")
+    p.add_argument("--lon", type=float, default=DEFAULT_LON_DEG, help="release longitude, deg")
+    p.add_argument("--terrain-alt-m", type=float, default=DEFAULT_TERRAIN_M,
+                   help="terrain elevation above mean sea level, m (flat)")
+    p.add_argument("--alt-m", type=float, default=None,
+                   help=f"release altitude above mean sea level, m "
+                        f"(default terrain + {DEFAULT_RELEASE_AGL_M:g})")
+    p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading, deg true")
+    p.add_argument("--airspeed-m-s", type=float, default=7.0, help="initial airspeed, m/s")
+    p.add_argument("--speedup", type=float, default=1.0, help="sim time per wall time")
+    p.add_argument("--lockstep", action="store_true",
+                   help="time moves only on MAV_CMD_SIM_STEP (COMMAND_LONG 31010, param1 = t_s)")
+    p.add_argument("--fdm-rate-hz", type=int, default=100, help="JSBSim integration rate")
+    p.add_argument("--duration-s", type=float, default=None, help="stop after this much sim time")
+    p.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+                   help="logging level (stderr)")
+    return p
+
+
+class SitlServer:
+    """A :class:`SitlNode` behind a transport, paced by its clock."""
+
+    def __init__(self, node: SitlNode, transport: Transport):
+        self.node = node
+        self.transport = transport
+        self.stop = threading.Event()
+
+    @property
+    def udp(self) -> UdpTransport:
+        if not isinstance(self.transport, UdpTransport):
+            raise ParameterError("this SITL server is not on UDP")
+        return self.transport
+
+    def flush(self) -> None:
+        packets = self.node.data_to_send()
+        if not packets:
+            return
+        for addr in self.node.destinations():
+            for pkt in packets:
+                self.transport.send(pkt, addr)
+
+    def serve(self, duration_s: float | None = None) -> None:
+        node, clock = self.node, self.node.clock
+        while not self.stop.is_set():
+            node.advance()
+            self.flush()
+            if duration_s is not None and node.time_s >= duration_s:
+                break
+            wait = min(clock.real_s_until(node.next_tick_s()), MAX_SLEEP_S)
+            item = self.transport.recv(wait)
+            n = 0
+            while item is not None:
+                node.receive(*item)
+                n += 1
+                item = self.transport.recv(0.0) if n < MAX_DRAIN else None
+            self.flush()
+
+
+def make_server(args: argparse.Namespace, clock: Clock | None = None) -> SitlServer:
+    """Build the glider, endpoint, clock and socket the arguments describe."""
+    if args.instance < 0 or args.instance > 254:
+        raise ParameterError(f"--instance must be in 0..254, got {args.instance}")
+    port = instance_port(args.instance) if args.port is None else args.port
+    alt_m = args.terrain_alt_m + DEFAULT_RELEASE_AGL_M if args.alt_m is None else args.alt_m
+    init = InitialState(
+        lat_deg=args.lat, lon_deg=args.lon, alt_m=alt_m, heading_deg=args.heading_deg,
+        airspeed_m_s=args.airspeed_m_s, terrain_alt_m=args.terrain_alt_m,
+    )
+    outs = tuple(parse_udp_url(u) for u in args.out)
+    if clock is None:
+        clock = StepClock() if args.lockstep else WallClock(args.speedup)
+    node = make_node(init, clock, args.instance + 1, args.aircraft, args.fdm_rate_hz, outs,
+                     unix_epoch_s=time.time())
+    return SitlServer(node, UdpTransport(args.bind, port))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        server = make_server(args)
+    except ParameterError as err:
+        print(f"swarmlink-sitl: {err}", file=sys.stderr)
+        return 2
+    host, port = server.udp.local_address
+    print(f"swarmlink-sitl sysid={server.node.endpoint.system_id} udp={host}:{port}", flush=True)
+    try:
+        server.serve(args.duration_s)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.transport.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

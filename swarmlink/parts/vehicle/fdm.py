@@ -1,0 +1,216 @@
+"""JSBSim glider wrapper: reads JSBSim properties, calls the pure autopilot, writes surfaces back.
+
+The simulation advances in integer ticks of ``1/fdm_rate_hz`` (DESIGN "Time": exact divisors), the
+autopilot runs every ``control_divisor`` ticks (50 Hz by default). After touchdown JSBSim is no
+longer integrated; sim time still advances so the vehicle keeps answering with a coherent
+``time_boot_ms``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import jsbsim
+import numpy as np
+
+from swarmlink.errors import ParameterError
+from swarmlink.laws.geo import LocalFrame
+from swarmlink.parts.vehicle.autopilot import AircraftState, Autopilot, Controls, Envelope
+from swarmlink.parts.vehicle.endpoint import VehicleTelemetry
+
+FT_M = 0.3048  # international foot, m (exact)
+KT_M_S = 1852.0 / 3600.0  # knot, m/s (exact)
+PSF_PA = 47.880258  # lbf/ft² in Pa
+LBF_N = 4.4482216  # pound-force, N (NIST SP 811)
+RHO_SL_KG_M3 = 1.225  # ISA sea-level air density (ISO 2533)
+CL_MAX_ASSUMED = 1.2  # a typical clean-wing maximum lift coefficient, for models we have not measured
+TOUCHDOWN_AGL_M = 0.05  # CG this close to the terrain, or any contact with weight on it: landed
+
+DEFAULT_AIRCRAFT = "minisgs"  # JSBSim's 2.4 m, 5 kg model sailplane (see the README)
+
+# Envelope of minisgs, measured with this SITL (bench/sitl.py --envelope prints them):
+# stall from CL_max 1.26 (minisgs.xml lift table at α = 13°), W = 11.07 lbf, S = 42.23 ft²,
+# ρ = 1.225 kg/m³: V_s = sqrt(2W/(ρ S CL_max)) = 4.0 m/s; min = 1.3 V_s (usual stall margin);
+# cruise 7 m/s is the measured best glide (L/D 37); at 15 m/s the sink rate nears 2 m/s (L/D 8);
+# 20 m is the smallest orbit the guidance holds within ±20% at cruise.
+MINISGS_ENVELOPE = Envelope(
+    airspeed_stall_m_s=4.0,
+    airspeed_min_m_s=5.2,
+    airspeed_cruise_m_s=7.0,
+    airspeed_max_m_s=15.0,
+    orbit_radius_min_m=20.0,
+)
+
+#: minisgs sink rate by airspeed, measured with this SITL (README table): (airspeed m/s, sink m/s)
+MINISGS_SINK = (
+    (5.2, 0.25),
+    (6.0, 0.24),
+    (7.0, 0.19),
+    (8.0, 0.28),
+    (10.0, 0.54),
+    (12.0, 0.94),
+    (15.0, 1.83),
+)
+
+
+def sink_rate_m_s(aircraft: str, airspeed_m_s: float) -> float:
+    """Still-air sink rate at ``airspeed_m_s``: measured for minisgs; NaN for a model we have not
+    measured (no sink rate is better than minisgs' applied to another airframe)."""
+    if aircraft != DEFAULT_AIRCRAFT:
+        return math.nan
+    v, w = zip(*MINISGS_SINK, strict=True)
+    return float(np.interp(airspeed_m_s, v, w))
+
+
+def envelope_for(aircraft: str, fdm: jsbsim.FGFDMExec) -> Envelope:
+    """minisgs' measured envelope; for other models, one estimated from the model's weight and wing
+    area with an assumed CL_max: V_s = sqrt(2W/(ρ S CL_max)), min 1.3 V_s, cruise 1.6 V_s, max
+    3.5 V_s."""
+    if aircraft == DEFAULT_AIRCRAFT:
+        return MINISGS_ENVELOPE
+    weight_n = fdm["inertia/weight-lbs"] * LBF_N
+    area_m2 = fdm["metrics/Sw-sqft"] * FT_M**2
+    v_s = math.sqrt(2.0 * weight_n / (RHO_SL_KG_M3 * area_m2 * CL_MAX_ASSUMED))
+    return Envelope(v_s, 1.3 * v_s, 1.6 * v_s, 3.5 * v_s)
+
+
+@dataclass(frozen=True)
+class InitialState:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # above mean sea level
+    heading_deg: float = 0.0
+    airspeed_m_s: float = 7.0
+    terrain_alt_m: float = 0.0  # terrain elevation above mean sea level (flat)
+
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in vars(self).values()):
+            raise ParameterError(f"initial state has a non-finite value: {self!r}")
+        if not -90.0 <= self.lat_deg <= 90.0 or not -180.0 <= self.lon_deg <= 180.0:
+            raise ParameterError(f"lat/lon out of range: {self.lat_deg}, {self.lon_deg}")
+        if self.alt_m <= self.terrain_alt_m:
+            raise ParameterError(
+                f"alt_m ({self.alt_m}) must be above the terrain ({self.terrain_alt_m} m)"
+            )
+        if self.airspeed_m_s <= 0.0:
+            raise ParameterError(f"airspeed_m_s must be > 0, got {self.airspeed_m_s}")
+
+
+def aircraft_path(aircraft: str, root_dir: str) -> str:
+    path = os.path.join(root_dir, "aircraft", aircraft, f"{aircraft}.xml")
+    if not os.path.isfile(path):
+        models = sorted(os.listdir(os.path.join(root_dir, "aircraft")))
+        raise ParameterError(f"no JSBSim aircraft {aircraft!r} under {root_dir}; have {models}")
+    return path
+
+
+class Glider:
+    """One JSBSim glider flown by an :class:`Autopilot`."""
+
+    def __init__(
+        self,
+        init: InitialState,
+        aircraft: str = DEFAULT_AIRCRAFT,
+        autopilot: Autopilot | None = None,
+        fdm_rate_hz: int = 100,
+        control_divisor: int = 2,
+        root_dir: str | None = None,
+    ):
+        if fdm_rate_hz <= 0 or control_divisor <= 0:
+            raise ParameterError("fdm_rate_hz and control_divisor must be positive integers")
+        root = root_dir or jsbsim.get_default_root_dir()
+        aircraft_path(aircraft, root)
+        jsbsim.FGJSBBase().debug_lvl = 0  # keep JSBSim's console banner and property dump quiet
+        fdm = jsbsim.FGFDMExec(root)
+        fdm.set_debug_level(0)
+        if not fdm.load_model(aircraft):
+            raise ParameterError(f"JSBSim could not load aircraft {aircraft!r} from {root}")
+        self.dt_s = 1.0 / fdm_rate_hz
+        fdm.set_dt(self.dt_s)
+        fdm["ic/lat-geod-deg"] = init.lat_deg
+        fdm["ic/long-gc-deg"] = init.lon_deg
+        fdm["ic/terrain-elevation-ft"] = init.terrain_alt_m / FT_M
+        fdm["ic/h-sl-ft"] = init.alt_m / FT_M
+        fdm["ic/psi-true-deg"] = init.heading_deg
+        fdm["ic/vc-kts"] = init.airspeed_m_s / KT_M_S
+        if not fdm.run_ic():
+            raise ParameterError(f"JSBSim rejected the initial conditions {init!r}")
+        self.fdm = fdm
+        self.home = (init.lat_deg, init.lon_deg, init.terrain_alt_m)
+        self.home_frame = LocalFrame(*self.home)  # the autopilot's local north/east metres
+        self.autopilot = autopilot or Autopilot(envelope_for(aircraft, fdm))
+        self.control_divisor = control_divisor
+        self.ticks = 0
+        self.fdm_steps = 0
+        self.touchdown: tuple[float, float, float] | None = None  # lat_deg, lon_deg, alt_m
+        self._controls = Controls(0.0, 0.0, 0.0)
+
+    @property
+    def time_s(self) -> float:
+        return self.ticks * self.dt_s
+
+    @property
+    def landed(self) -> bool:
+        return self.touchdown is not None
+
+    def aircraft_state(self) -> AircraftState:
+        f = self.fdm
+        e, n, _ = self.home_frame.to_local(
+            f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-meters"]
+        )
+        return AircraftState(
+            north_m=float(n),
+            east_m=float(e),
+            alt_m=f["position/h-sl-meters"] - self.home[2],
+            v_north_m_s=f["velocities/v-north-fps"] * FT_M,
+            v_east_m_s=f["velocities/v-east-fps"] * FT_M,
+            v_down_m_s=f["velocities/v-down-fps"] * FT_M,
+            roll_rad=f["attitude/phi-rad"],
+            pitch_rad=f["attitude/theta-rad"],
+            yaw_rad=f["attitude/psi-rad"],
+            roll_rate_rad_s=f["velocities/p-rad_sec"],
+            pitch_rate_rad_s=f["velocities/q-rad_sec"],
+            yaw_rate_rad_s=f["velocities/r-rad_sec"],
+            airspeed_m_s=f["velocities/vc-fps"] * FT_M,
+            beta_rad=f["aero/beta-rad"],
+            qbar_pa=f["aero/qbar-psf"] * PSF_PA,
+        )
+
+    def telemetry(self) -> VehicleTelemetry:
+        f = self.fdm
+        return VehicleTelemetry(
+            time_s=self.time_s,
+            lat_deg=f["position/lat-geod-deg"],
+            lon_deg=f["position/long-gc-deg"],
+            alt_m=f["position/h-sl-meters"],
+            state=self.aircraft_state(),
+            mode=self.autopilot.mode(self.time_s),
+            landed=self.landed,
+        )
+
+    def step(self) -> None:
+        """One tick: autopilot (every ``control_divisor`` ticks), JSBSim, touchdown check."""
+        if self.touchdown is None:
+            if self.ticks % self.control_divisor == 0:
+                ctl_dt = self.dt_s * self.control_divisor
+                self._controls = self.autopilot.update(self.aircraft_state(), self.time_s, ctl_dt)
+                f = self.fdm
+                f["fcs/aileron-cmd-norm"] = self._controls.aileron
+                f["fcs/elevator-cmd-norm"] = self._controls.elevator
+                f["fcs/rudder-cmd-norm"] = self._controls.rudder
+            self.fdm.run()
+            self.fdm_steps += 1
+            self._check_touchdown()
+        self.ticks += 1
+
+    def _check_touchdown(self) -> None:
+        f = self.fdm
+        if f["position/h-agl-ft"] * FT_M <= TOUCHDOWN_AGL_M or f["gear/wow"] > 0.5:
+            self.touchdown = (
+                f["position/lat-geod-deg"],
+                f["position/long-gc-deg"],
+                f["position/h-sl-meters"],
+            )
+            self.autopilot.set_landed()

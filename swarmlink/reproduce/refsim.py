@@ -1,0 +1,334 @@
+"""The thesis' point-mass world (chapters 3–4), vectorised over units and seeded.
+
+Horizontal: each unit is a point mass under the formation controller, ``m z̈ = u (+ drag)``,
+integrated by :func:`swarmlink.formation.integrate` (semi-implicit Euler) at a fixed ``dt_s``.
+Vertical: free fall with drag from rest at the release altitude (4.2.17, exact solution 4.3.33), or a
+glider's constant sink rate, or none (the planar chapter-3 world, run for ``t_max_s``).
+
+Realistic terms (§4.4.2, §4.5): GPS noise σ on the positions the controllers use (velocities are
+taken as measured exactly, as from an INS), the actuator limit and range limit of
+:class:`~swarmlink.formation.FormationParams`, horizontal drag (4.4.4), and packet loss on the
+all-to-all position broadcast (each link drops independently; peers are then known by their last
+heard position until ``peer_age_limit_s``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarmlink.errors import ParameterError
+from swarmlink.laws import analysis, forces
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import (
+    STAGE_COHESIVE,
+    Area,
+    Formation,
+    FormationParams,
+    PeerTable,
+    check_step,
+    integrate,
+)
+
+
+@dataclass(frozen=True)
+class FreeFall:
+    """Vertical free fall with drag (4.2.17): the thesis' weapons."""
+
+    m: float = 100.0  # kg (§4.5)
+    rho: float = 1.814  # air density, kg/m³ (§4.5)
+    A_r: float = 1.57  # vertical reference area, m² (§4.5)
+    C_d: float = 0.4  # vertical drag coefficient (§4.5)
+
+    def fallen_m(self, t_s: float) -> float:
+        return analysis.free_fall_distance(t_s, self.m, self.rho, self.A_r, self.C_d)
+
+
+@dataclass(frozen=True)
+class Glide:
+    """A glider descending at a constant sink rate."""
+
+    sink_rate_m_s: float
+
+    def fallen_m(self, t_s: float) -> float:
+        return self.sink_rate_m_s * t_s
+
+
+@dataclass(frozen=True)
+class Realism:
+    gps_sigma_m: float = 0.0  # σ of the position error η_i (4.4.7); realistic runs: 5 m
+    rho: float = 1.814  # air density for horizontal drag, kg/m³
+    A_rh: float = 0.0  # horizontal reference area, m²; realistic runs: 0.53
+    C_dh: float = 0.0  # horizontal drag coefficient; realistic runs: 0.1
+    packet_loss: float = 0.0  # probability each position broadcast is lost on each link
+    peer_age_limit_s: float = 5.0  # a peer not heard for longer is dropped from F_M
+
+    def __post_init__(self) -> None:
+        for key in ("gps_sigma_m", "rho", "A_rh", "C_dh"):
+            val = getattr(self, key)
+            if not (math.isfinite(val) and val >= 0):
+                raise ParameterError(f"Realism.{key}={val!r}: expected a finite number ≥ 0")
+        if not 0 <= self.packet_loss < 1:
+            raise ParameterError(f"Realism.packet_loss={self.packet_loss!r}: expected in [0, 1)")
+        if not self.peer_age_limit_s > 0:
+            raise ParameterError(
+                f"Realism.peer_age_limit_s={self.peer_age_limit_s!r}: expected > 0"
+            )
+
+
+@dataclass(frozen=True)
+class ShapeChange:
+    t_s: float
+    area: int
+    contour: Contour
+    params: FormationParams | None = None
+
+
+@dataclass(frozen=True)
+class AddUnits:
+    t_s: float
+    area: int
+    z0: tuple[complex, ...]
+    alt_m: float | None = None  # default: the mean altitude of the units flying
+
+
+@dataclass(frozen=True)
+class RemoveUnits:
+    t_s: float
+    ids: tuple[int, ...]
+
+
+Event = ShapeChange | AddUnits | RemoveUnits
+
+
+@dataclass(frozen=True)
+class RefSimConfig:
+    areas: tuple[Area, ...]
+    z0: np.ndarray  # complex (N,), initial horizontal positions, m
+    assignment: np.ndarray  # (N,) area index per unit
+    dt_s: float = 0.05
+    t_max_s: float = 600.0
+    release_alt_m: float | np.ndarray | None = None  # None: planar world
+    vertical: FreeFall | Glide | None = None
+    realism: Realism = field(default_factory=Realism)
+    events: tuple[Event, ...] = ()
+    obstacles: tuple[Contour, ...] = ()
+    freeze_alt_m: float | None = None
+    record_every: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        z0 = np.asarray(self.z0, dtype=np.complex128).ravel()
+        if z0.size == 0:
+            raise ParameterError("RefSimConfig.z0: N = 0 units; need at least one")
+        bad = np.flatnonzero(~np.isfinite(z0))
+        if bad.size:
+            raise ParameterError(f"RefSimConfig.z0[{int(bad[0])}] is not finite")
+        if np.asarray(self.assignment).shape != z0.shape:
+            raise ParameterError(
+                f"RefSimConfig.assignment: expected {z0.size} area indices, got "
+                f"{np.asarray(self.assignment).shape}"
+            )
+        if not (math.isfinite(self.t_max_s) and self.t_max_s > 0):
+            raise ParameterError(f"RefSimConfig.t_max_s={self.t_max_s!r}: expected > 0 s")
+        if self.record_every < 1:
+            raise ParameterError(f"RefSimConfig.record_every={self.record_every!r}: expected ≥ 1")
+        for a in self.areas:
+            check_step(a.params, self.dt_s)
+        if (self.release_alt_m is None) != (self.vertical is None):
+            raise ParameterError("RefSimConfig: give both release_alt_m and vertical, or neither")
+        if self.release_alt_m is not None:
+            alt = np.broadcast_to(np.asarray(self.release_alt_m, float), z0.shape)
+            if not np.all(np.isfinite(alt) & (alt > 0)):
+                raise ParameterError("RefSimConfig.release_alt_m: expected altitudes > 0 m")
+        object.__setattr__(self, "z0", z0)
+
+
+@dataclass(frozen=True)
+class StageSwitch:
+    area: int
+    t_s: float
+    alt_m: float  # mean altitude of the area's flying units at the switch (NaN when planar)
+    travel_m: float  # vertical distance travelled since release (NaN when planar)
+    z: np.ndarray  # positions at the switch (the thesis' red dots)
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    unit: int
+    t_s: float
+    z: complex
+
+
+@dataclass
+class RefSimResult:
+    config: RefSimConfig
+    t_s: np.ndarray  # (T,)
+    z: np.ndarray  # (T, N) complex; NaN where a unit is not (yet / any more) flying
+    v: np.ndarray  # (T, N) complex
+    u: np.ndarray  # (T, N) complex, the control input
+    alt_m: np.ndarray  # (T, N); NaN when planar
+    stage: np.ndarray  # (T, N) int8
+    switches: list[StageSwitch]
+    touchdowns: list[Touchdown]
+    assignment: np.ndarray  # final area index per unit (−1 once removed by an event or landed)
+    area_of: np.ndarray  # the area each unit was flying to, kept after it landed
+    removed: list[int]  # units lost by a RemoveUnits event
+
+    @property
+    def final_z(self) -> np.ndarray:
+        """Deployed position per unit: touchdown point, else the last position flown (NaN if lost)."""
+        out = np.full(self.z.shape[1], np.nan + 0j)
+        for k in range(self.z.shape[1]):
+            col = self.z[:, k]
+            ok = np.flatnonzero(~np.isnan(col))
+            if ok.size:
+                out[k] = col[ok[-1]]
+        for td in self.touchdowns:
+            out[td.unit] = td.z
+        out[self.removed] = np.nan
+        return out
+
+    @property
+    def speed(self) -> np.ndarray:
+        return np.abs(self.v)
+
+
+def simulate(cfg: RefSimConfig) -> RefSimResult:
+    """Run the scenario to touchdown of every unit (or to ``t_max_s`` when planar)."""
+    rng = np.random.default_rng(cfg.seed)
+    n0 = cfg.z0.size
+    capacity = n0 + sum(len(e.z0) for e in cfg.events if isinstance(e, AddUnits))
+    z = np.full(capacity, np.nan + 0j)
+    z[:n0] = cfg.z0
+    v = np.zeros(capacity, np.complex128)
+    planar = cfg.vertical is None
+    alt0 = np.full(capacity, np.nan)
+    t_rel = np.zeros(capacity)  # release time per unit (added units release when they join)
+    if not planar:
+        alt0[:n0] = np.broadcast_to(np.asarray(cfg.release_alt_m, float), (n0,))
+    alt = alt0.copy()
+    form = Formation(
+        list(cfg.areas), np.asarray(cfg.assignment, int), cfg.obstacles, cfg.freeze_alt_m
+    )
+    area_of = np.asarray(cfg.assignment, int).copy()
+    mass = np.ones(capacity)
+    mass[:n0] = [cfg.areas[a].params.m for a in area_of]
+    real = cfg.realism
+    peers = PeerTable(n0, real.peer_age_limit_s) if real.packet_loss > 0 else None
+    pending = sorted(cfg.events, key=lambda e: e.t_s)
+    n_steps = math.ceil(cfg.t_max_s / cfg.dt_s - 1e-9)
+    rec_t, rec_z, rec_v, rec_u, rec_alt, rec_stage = [], [], [], [], [], []
+    switches: list[StageSwitch] = []
+    touchdowns: list[Touchdown] = []
+    removed: list[int] = []
+    prev_stage = form.stage.copy()
+    u_all = np.zeros(capacity, np.complex128)
+
+    def record(t: float) -> None:
+        n = form.n_units
+        flying = np.zeros(capacity, bool)
+        flying[:n] = form.active
+        rec_t.append(t)
+        rec_z.append(np.where(flying, z, np.nan))
+        rec_v.append(np.where(flying, v, np.nan))
+        rec_u.append(np.where(flying, u_all, np.nan))
+        rec_alt.append(np.where(flying, alt, np.nan))
+        st = np.zeros(capacity, np.int8)
+        st[:n] = form.stage
+        rec_stage.append(st)
+
+    record(0.0)
+    for step in range(n_steps):
+        t = step * cfg.dt_s
+        while pending and pending[0].t_s <= t + 1e-12:
+            ev = pending.pop(0)
+            if isinstance(ev, ShapeChange):
+                form.set_contour(ev.area, ev.contour, ev.params)
+            elif isinstance(ev, RemoveUnits):
+                form.remove_units(list(ev.ids))
+                removed.extend(ev.ids)
+            else:
+                n_before = form.n_units
+                ids = form.add_units(ev.area, len(ev.z0))
+                z[ids] = np.asarray(ev.z0, np.complex128)
+                v[ids] = 0
+                mass[ids] = cfg.areas[ev.area].params.m
+                area_of = np.r_[area_of, np.full(len(ids), ev.area)]
+                if not planar:
+                    flying_alt = alt[:n_before][form.active[:n_before]]
+                    a_new = ev.alt_m if ev.alt_m is not None else float(np.mean(flying_alt))
+                    alt0[ids], alt[ids], t_rel[ids] = a_new, a_new, t
+                if peers is not None:
+                    peers.grow(form.n_units)
+                prev_stage = np.r_[prev_stage, form.stage[ids]]
+        n = form.n_units
+        act = form.active
+        if not act.any():
+            break
+        zn, vn = z[:n], v[:n]
+        meas = zn.copy()
+        if real.gps_sigma_m > 0:
+            noise = rng.normal(0.0, real.gps_sigma_m, (n, 2)) @ np.array([1.0, 1j])
+            meas = np.where(act, zn + noise, zn)
+        meas_safe = np.where(act, meas, 0)
+        known = mask = None
+        if peers is not None:
+            delivered = (rng.random((n, n)) >= real.packet_loss) & act[None, :] & act[:, None]
+            peers.hear(delivered, meas_safe, t)
+            known, mask = peers.view(t)
+        u = form.control(
+            meas_safe,
+            np.where(act, vn, 0),
+            alt_m=np.where(act, alt[:n], np.inf),
+            known=known,
+            known_mask=mask,
+        )
+        phys = u.copy()
+        if real.A_rh > 0 and real.C_dh > 0:
+            phys += forces.horizontal_drag(np.where(act, vn, 0), real.rho, real.A_rh, real.C_dh)
+        z_new, v_new = integrate(zn, vn, phys, mass[:n], cfg.dt_s)
+        z[:n] = np.where(act, z_new, zn)
+        v[:n] = np.where(act, v_new, vn)
+        u_all[:n] = np.where(act, u, 0)
+        t_next = t + cfg.dt_s
+        for a in range(len(cfg.areas)):
+            members = np.flatnonzero(form.assignment == a)
+            was = prev_stage[members] == STAGE_COHESIVE
+            now = form.stage[members] != STAGE_COHESIVE
+            if members.size and was.any() and now.any() and not any(s.area == a for s in switches):
+                mean_alt = float(np.mean(alt[members])) if not planar else math.nan
+                travel = float(np.mean(alt0[members] - alt[members])) if not planar else math.nan
+                switches.append(StageSwitch(a, t, mean_alt, travel, z[members].copy()))
+        prev_stage = form.stage.copy()
+        if not planar:
+            assert cfg.vertical is not None
+            # one fall per distinct release time (units released together fall together)
+            t_rels, which = np.unique(t_rel[:n], return_inverse=True)
+            fallen = np.array([cfg.vertical.fallen_m(max(0.0, t_next - tr)) for tr in t_rels])
+            alt[:n] = alt0[:n] - fallen[which]
+            landed = np.flatnonzero(act & (alt[:n] <= 0))
+            for k in landed:
+                touchdowns.append(Touchdown(int(k), t_next, complex(z[k])))
+            if landed.size:
+                alt[landed] = 0.0
+                form.remove_units(landed)
+        if (step + 1) % cfg.record_every == 0 or not form.active.any():
+            record(t_next)
+    n = form.n_units
+    return RefSimResult(
+        config=cfg,
+        t_s=np.asarray(rec_t),
+        z=np.asarray(rec_z)[:, :n],
+        v=np.asarray(rec_v)[:, :n],
+        u=np.asarray(rec_u)[:, :n],
+        alt_m=np.asarray(rec_alt)[:, :n],
+        stage=np.asarray(rec_stage)[:, :n],
+        switches=switches,
+        touchdowns=touchdowns,
+        assignment=form.assignment.copy(),
+        area_of=area_of,
+        removed=removed,
+    )
