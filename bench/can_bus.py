@@ -1,6 +1,6 @@
 """Benchmark: CAN frames per second across processes through the bus server on 127.0.0.1.
 
-Starts `python -m firmware_sim bus` (OS-chosen port), a sender process that puts COUNT DBC frames
+Starts `swarmlink-radio bus` (OS-chosen port), a sender process that puts COUNT DBC frames
 on the bus as fast as it can, and counts them arriving here. Baseline, measured in the same run:
 python-can's virtual bus inside one process (no sockets), the ceiling of a python-can transport.
 Target: ≥ 20 000 frames/s across processes. Also printed: what that rate would load a real
@@ -20,7 +20,8 @@ import time
 import can
 
 from swarmlink.adapters.can import encode
-from swarmlink.adapters.can.bus import open_bus, remote_spec
+from swarmlink.adapters.can.bus import open_bus
+from swarmlink.run.children import Child, python_module
 
 TARGET_FPS = 20_000  # the issue's target across processes
 BITRATE_BPS = 1_000_000  # a classical CAN bus at 1 Mbit/s
@@ -69,12 +70,10 @@ def sender(spec: str, count: int) -> None:
 
 
 def cross_process(count: int) -> float:
-    server = subprocess.Popen([sys.executable, "-m", "swarmlink.parts.radio", "bus"],
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    server = Child("bus", python_module("swarmlink.parts.radio", "bus"))
     child = None
     try:
-        assert server.stdout is not None
-        spec = remote_spec(int(server.stdout.readline()))
+        spec = server.ready["bus"]
         rx = open_bus(spec)
         child = subprocess.Popen([sys.executable, __file__, "--send", spec, "--count", str(count)],
                                  stdin=subprocess.PIPE, text=True)
@@ -96,10 +95,10 @@ def cross_process(count: int) -> float:
         rx.shutdown()
         return count / (t_last - t0)
     finally:
-        for p in (child, server):
-            if p is not None and p.poll() is None:
-                p.terminate()
-                p.wait(10)
+        if child is not None and child.poll() is None:
+            child.terminate()
+            child.wait(10)
+        server.stop()
 
 
 def main() -> None:

@@ -18,34 +18,33 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import jsbsim
 
-import jsbsim  # noqa: E402
-
-from swarmlink import scenario  # noqa: E402
-from swarmlink.adapters.mavlink.codec import Encoder, mavlink  # noqa: E402
-from swarmlink.agent import Agent  # noqa: E402
-from swarmlink.swarm import FastSwarm, Recorder, agent_config  # noqa: E402
-
-M = mavlink
+from swarmlink import scenario
+from swarmlink.adapters.mavlink.codec import Encoder
+from swarmlink.adapters.mavlink.messages import GlobalPosition
+from swarmlink.parts.agent.config import AgentConfig
+from swarmlink.parts.agent.node import Agent
+from swarmlink.parts.clock import StepClock
+from swarmlink.run import build
+from swarmlink.run.fast import FastSwarm
+from swarmlink.run.recording import Recorder
+from swarmlink.run.sitl import run_sitl
 
 
 def position(scn: scenario.Scenario, sysid: int, east: float, north: float, t_ms: int) -> bytes:
     lat, lon, _ = scn.origin.to_geodetic(east, north, 0.0)
-    msg = M.MAVLink_global_position_int_message(
-        t_ms, round(float(lat) * 1e7), round(float(lon) * 1e7), 0, 150_000, 1000, 0, 0, 0
-    )
-    return Encoder(sysid, 1).pack(msg)
+    pos = GlobalPosition(t_ms, float(lat), float(lon), 0.0, 150.0, 10.0, 0.0, 0.0)
+    return Encoder(sysid, 1).pack(pos.to_mavlink())
 
 
 def agent_latency(n: int, ticks: int = 400) -> tuple[float, float]:
     scn = scenario.default().with_overrides(units=n)
-    agent = Agent(agent_config(scn, 0, scn.formation_areas()))
+    agent = Agent(AgentConfig.from_scenario(scn, 0))
     z0 = scn.release_positions()
     for j in range(1, n):
         agent.on_swarm(position(scn, j + 1, z0[j].real, z0[j].imag, 0), 0.0)
@@ -54,7 +53,7 @@ def agent_latency(n: int, ticks: int = 400) -> tuple[float, float]:
         t = 0.1 * (k + 1)
         pkt = position(scn, 1, z0[0].real + k, z0[0].imag, int(t * 1000))
         for j in range(1, n):  # keep the peers fresh (outside the timed span)
-            agent.peers[j].t_rx_s = t
+            agent.controller.peers[j].t_rx_s = t
         t0 = time.perf_counter()
         agent.on_vehicle(pkt, t)
         out = agent.tick(t)
@@ -86,19 +85,14 @@ def bare_jsbsim_s(n: int, sim_s: float) -> float:
 def vehicles_only_s(n: int, sim_s: float) -> float:
     """Wall time for fast mode's n SITL nodes alone (JSBSim, autopilot, MAVLink streams; no agents,
     radios or hub) to fly sim_s, stepped as fast mode steps them: the ceiling of fast mode's ratio."""
-    from swarmlink.parts.clock import StepClock
-    from swarmlink.parts.vehicle.node import make_node
-    from swarmlink.swarm import release_states
-
     scn = scenario.default().with_overrides(units=n)
-    clocks = [StepClock() for _ in range(n)]
-    nodes = [make_node(st, clocks[k], system_id=k + 1, aircraft=scn.units.aircraft)
-             for k, st in enumerate(release_states(scn))]
+    clock = StepClock()
+    nodes = build.vehicles(scn, clock, outs=())
     dt = 1.0 / scn.controller.rate_hz
     t0 = time.perf_counter()
     for _ in range(round(sim_s / dt)):
-        for clk, node in zip(clocks, nodes, strict=True):
-            clk.advance(dt)
+        clock.advance(dt)
+        for node in nodes:
             node.advance()
             node.data_to_send()
     return time.perf_counter() - t0
@@ -113,6 +107,7 @@ def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
         t0 = time.perf_counter()
         swarm.run()
         wall = time.perf_counter() - t0
+        swarm.close()
         rec.close()
     return wall, bare_jsbsim_s(n, sim_s)
 
@@ -120,8 +115,6 @@ def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
 def sitl_figures(n: int, sim_s: float, speedup: float | None = None) -> dict:
     """``outcome.json``'s ``sitl`` block for N units (default speedup unless given), every process
     running."""
-    from swarmlink.processes import run_sitl
-
     scn = scenario.default().with_overrides(units=n, speedup=speedup)
     scn = dataclasses.replace(scn, time_limit_s=sim_s)
     with tempfile.TemporaryDirectory() as d:

@@ -19,12 +19,8 @@ from pathlib import Path
 import jsbsim
 from pymavlink import mavutil
 
-# This script is named like the package it measures: drop its own folder from the import path
-# (``python bench/sitl.py`` puts it first) so that ``import sitl`` finds the package.
-if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)
-
 from swarmlink.parts.clock import StepClock
+from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, MINISGS_ENVELOPE, InitialState
 from swarmlink.parts.vehicle.autopilot import (
     G_M_S2,
     AttitudeSetpoint,
@@ -33,15 +29,9 @@ from swarmlink.parts.vehicle.autopilot import (
     Setpoint,
     VelocitySetpoint,
 )
-from swarmlink.parts.vehicle.fdm import (
-    DEFAULT_AIRCRAFT,
-    FT_M,
-    KT_M_S,
-    MINISGS_ENVELOPE,
-    InitialState,
-)
-from swarmlink.parts.vehicle.launch import SitlProcess
+from swarmlink.parts.vehicle.fdm import FT_M, KT_M_S
 from swarmlink.parts.vehicle.node import make_node
+from swarmlink.run.children import Child, python_module
 
 FDM_RATE_HZ = 100
 START = InitialState(47.0, 8.0, 900.0, airspeed_m_s=7.0, terrain_alt_m=400.0)  # 500 m to glide
@@ -89,8 +79,9 @@ def cpu_s(pid: int) -> float:
 
 def sitl_cpu_share(wall_s: float) -> float:
     """CPU share of a SITL process at 1× real time with a client receiving its stream."""
-    with SitlProcess(["--port", "0", "--speedup", "1"]) as p:
-        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{p.port}", source_system=255)
+    with Child("sitl", python_module("swarmlink.parts.vehicle", "--port", 0, "--speedup", 1)) as p:
+        port = p.ready.address("udp")[1]
+        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
         conn.mav.heartbeat_send(6, 8, 0, 0, 0)
         conn.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
         c0, t0 = cpu_s(p.proc.pid), time.monotonic()

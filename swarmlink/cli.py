@@ -7,34 +7,33 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from swarmlink import scenario
+from swarmlink.errors import ScenarioError, SwarmlinkError
+from swarmlink.reproduce.report import reproduce
+from swarmlink.run import run
+from swarmlink.run.outputs import summary
+
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from swarmlink.reproduce.report import reproduce
-
     try:
         rows = reproduce(Path(args.out), args.only, progress=not args.quiet)
     except ValueError as err:
         print(f"swarmlink reproduce: {err}", file=sys.stderr)
         return 2
     held = sum(res.holds for _, res in rows)
-    for run, res in rows:
-        print(f"{'holds  ' if res.holds else 'DIFFERS'}  {run.name:<14} {res.measured}")
+    for r, res in rows:
+        print(f"{'holds  ' if res.holds else 'DIFFERS'}  {r.name:<14} {res.measured}")
     print(f"{held}/{len(rows)} hold; report: {Path(args.out) / 'report.md'}")
     return 0
 
 
 def _check(args: argparse.Namespace) -> int:
-    from swarmlink.scenario import check
-
-    ok, text = check(args.file)
+    ok, text = scenario.check(args.file)
     print(text, file=sys.stdout if ok else sys.stderr)
     return 0 if ok else 2
 
 
 def _run(args: argparse.Namespace) -> int:
-    from swarmlink import scenario
-    from swarmlink.errors import ScenarioError
-
     try:
         scn = scenario.load(args.file) if args.file else scenario.default()
         scn = scn.with_overrides(
@@ -44,13 +43,14 @@ def _run(args: argparse.Namespace) -> int:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{scn.mode}-seed{scn.seed}"
-    from swarmlink.orchestrator import run, summary
-
     try:
         result = run(scn, out, progress=not args.quiet)
     except KeyboardInterrupt:  # during start-up: nothing flew yet, so nothing to write
         print("swarmlink run: interrupted before the swarm was released", file=sys.stderr)
         return 130
+    except SwarmlinkError as err:  # a part that did not start, say: its command and its words
+        print(f"swarmlink run: {err}", file=sys.stderr)
+        return 1
     print(summary(scn, result, out, scn.mode))
     return 130 if "interrupted_at_s" in result else 0  # 128 + SIGINT, as a shell reports it
 
@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarmlink", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser(
-        "reproduce", help="run every thesis reproduction (SPEC §8) and write a report"
+        "reproduce", help="run every thesis reproduction and write a report (docs/theory.md)"
     )
     rep.add_argument(
         "--out", default="reproduce-out", help="output directory (default: %(default)s)"
@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         "file", nargs="?", default=None, help="scenario TOML (default: the embedded one)"
     )
     run.add_argument(
-        "--mode", choices=("fast", "sitl"), default=None, help="override scenario.mode"
+        "--mode", choices=tuple(scenario.Mode), default=None, help="override scenario.mode"
     )
     run.add_argument("--seed", type=int, default=None, help="override scenario.seed")
     run.add_argument("--out", default=None, help="run directory (default: runs/NAME-MODE-seedN)")

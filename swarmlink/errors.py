@@ -23,3 +23,7 @@ class ScenarioError(SwarmlinkError, ValueError):
 
 class ProtocolError(SwarmlinkError):
     """Bytes from a peer that do not decode (a bad MAVLink packet, a garbled CAN frame)."""
+
+
+class LinkLostError(SwarmlinkError, ConnectionError):
+    """A transport a process cannot work without went away (its bus server died, say)."""

@@ -8,11 +8,8 @@ segments at a vertex, so unevenly spaced point lists (GeoJSON, CSV) integrate wi
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from functools import cached_property
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,7 +40,8 @@ def _as_complex(points: npt.ArrayLike) -> np.ndarray:
 class Contour:
     """A simple closed contour γ with its length l(γ), centroid z_c (3.2.1), r_c and winding number.
 
-    Build it with :meth:`appendix_i`, :meth:`from_points`, :meth:`from_geojson` or :meth:`from_csv`.
+    Build it with :meth:`appendix_i`, :meth:`from_points`, :meth:`from_lonlat` or
+    :meth:`from_geojson` (files are read by the scenario layer, :mod:`swarmlink.scenario.shapes`).
     Construction validates: fewer than 3 distinct points, zero area and self-intersection raise
     :class:`~swarmlink.errors.ContourError` (a ``ValueError``) saying which.
     """
@@ -132,64 +130,37 @@ class Contour:
     @classmethod
     def from_geojson(
         cls,
-        source: str | Path | dict[str, Any],
+        obj: dict[str, Any],
         frame: LocalFrame | None = None,
         *,
         max_segment_m: float | None = None,
-        name: str | None = None,
+        name: str = "geojson",
     ) -> Contour:
-        """From a GeoJSON Polygon / Feature / FeatureCollection (first polygon's outer ring, lon/lat)
-        projected into ``frame`` (default: a frame at the ring's first point)."""
-        label = name or (str(source) if isinstance(source, str | Path) else "geojson")
-        if isinstance(source, dict):
-            obj = source
-        else:
-            try:
-                obj = json.loads(Path(source).read_text())
-            except (OSError, json.JSONDecodeError) as err:
-                raise ContourError(f"{label}: cannot read GeoJSON ({err})") from err
-        ring = _first_ring(obj, label)
-        lonlat = np.asarray(ring, dtype=float)
+        """From a parsed GeoJSON Polygon / Feature / FeatureCollection (the first polygon's outer
+        ring, lon/lat) projected into ``frame`` (default: a frame at the ring's first point)."""
+        lonlat = np.asarray(_first_ring(obj, name), dtype=float)
         if lonlat.ndim != 2 or lonlat.shape[1] < 2:
-            raise ContourError(f"{label}: polygon ring must be a list of [lon, lat] positions")
-        frame = frame or LocalFrame(float(lonlat[0, 1]), float(lonlat[0, 0]))
-        z = frame.to_complex(lonlat[:, 1], lonlat[:, 0])
-        return cls(z, name=label, max_segment_m=max_segment_m)
+            raise ContourError(f"{name}: polygon ring must be a list of [lon, lat] positions")
+        return cls.from_lonlat(lonlat[:, 0], lonlat[:, 1], frame, name=name,
+                               max_segment_m=max_segment_m)
 
     @classmethod
-    def from_csv(
+    def from_lonlat(
         cls,
-        path: str | Path,
+        lon_deg: npt.ArrayLike,
+        lat_deg: npt.ArrayLike,
         frame: LocalFrame | None = None,
         *,
         max_segment_m: float | None = None,
+        name: str = "lonlat",
     ) -> Contour:
-        """From a CSV with a header: columns ``x,y`` (metres) or ``lon,lat`` (degrees, needs or makes a
-        frame at the first point)."""
-        label = str(path)
-        try:
-            with open(path, newline="") as fh:
-                rows = list(csv.DictReader(fh))
-        except OSError as err:
-            raise ContourError(f"{label}: cannot read CSV ({err})") from err
-        if not rows:
-            raise ContourError(f"{label}: no rows")
-        cols = {c.strip().lower(): c for c in rows[0]}
-        try:
-            if "x" in cols and "y" in cols:
-                z = np.array([float(r[cols["x"]]) + 1j * float(r[cols["y"]]) for r in rows])
-            elif "lon" in cols and "lat" in cols:
-                lon = np.array([float(r[cols["lon"]]) for r in rows])
-                lat = np.array([float(r[cols["lat"]]) for r in rows])
-                frame = frame or LocalFrame(float(lat[0]), float(lon[0]))
-                z = frame.to_complex(lat, lon)
-            else:
-                raise ContourError(f"{label}: expected columns x,y or lon,lat, got {list(rows[0])}")
-        except (TypeError, ValueError) as err:
-            if isinstance(err, ContourError):
-                raise
-            raise ContourError(f"{label}: a coordinate is not a number ({err})") from err
-        return cls(z, name=label, max_segment_m=max_segment_m)
+        """From longitudes and latitudes, projected into ``frame`` (default: a frame at the first
+        point)."""
+        lon, lat = np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float)
+        if lon.shape != lat.shape or lon.ndim != 1 or lon.size == 0:
+            raise ContourError(f"{name}: expected equally long lists of longitudes and latitudes")
+        frame = frame or LocalFrame(float(lat[0]), float(lon[0]))
+        return cls(frame.to_complex(lat, lon), name=name, max_segment_m=max_segment_m)
 
     # --- geometry -----------------------------------------------------------------------------
     def __len__(self) -> int:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from enum import IntEnum
 
 import numpy as np
 import numpy.typing as npt
@@ -29,8 +30,13 @@ from swarmlink.errors import ParameterError
 from swarmlink.laws import forces
 from swarmlink.laws.contour import Contour
 
-#: Stage numbers as the thesis counts them; FROZEN is the optional third stage of §4.4.2.
-STAGE_COHESIVE, STAGE_FORMATION, STAGE_FROZEN = 1, 2, 3
+
+class Stage(IntEnum):
+    """The controller's stage, numbered as the thesis counts them (they travel as these numbers)."""
+
+    COHESIVE = 1  # stage 1: attraction to the stage-1 circle (§4.2)
+    FORMATION = 2  # stage 2: the chapter-3 controller inside the area
+    FROZEN = 3  # the optional freeze of §4.4.2: relative positions held for the landing
 
 
 @dataclass(frozen=True)
@@ -127,8 +133,8 @@ class Formation:
 
     def _initial_stage(self, area: int) -> int:
         if area < 0:
-            return STAGE_FORMATION
-        return STAGE_COHESIVE if self.areas[area].params.two_stage else STAGE_FORMATION
+            return Stage.FORMATION
+        return Stage.COHESIVE if self.areas[area].params.two_stage else Stage.FORMATION
 
     @property
     def n_units(self) -> int:
@@ -184,13 +190,13 @@ class Formation:
         if self.freeze_alt_m is not None and alt_m is not None and not self.frozen:
             if np.any(np.asarray(alt_m)[act] <= self.freeze_alt_m):
                 self.frozen = True
-                self.stage[:] = STAGE_FROZEN
+                self.stage[:] = Stage.FROZEN
         if known is not None and known_mask is None:
             known_mask = np.ones(known.shape, bool)
         new_stage = self.stage.copy()
         for a, area in enumerate(self.areas):
             members = self.assignment == a
-            cand = np.flatnonzero(members & (self.stage == STAGE_COHESIVE))
+            cand = np.flatnonzero(members & (self.stage == Stage.COHESIVE))
             if rows is not None:
                 cand = np.intersect1d(cand, rows)
             if cand.size == 0:
@@ -198,18 +204,18 @@ class Formation:
             centre, radius = area.circle
             if known is None:  # full knowledge: one swarm-wide decision for the area
                 if np.all(np.abs(z[members] - centre) <= radius):
-                    new_stage[cand] = STAGE_FORMATION
+                    new_stage[cand] = Stage.FORMATION
                 continue
             for i in cand:
                 mask = np.array(known_mask[i], bool) & members
                 mask[i] = True
                 pos = np.array(known[i], dtype=np.complex128)
                 pos[i] = z[i]
-                heard_stage2 = np.any(self.stage[mask] >= STAGE_FORMATION)
+                heard_stage2 = np.any(self.stage[mask] >= Stage.FORMATION)
                 quorum = mask.sum() >= self.switch_quorum * members.sum()
                 inside = np.all(np.abs(pos[mask] - centre) <= radius)
                 if heard_stage2 or (quorum and inside):
-                    new_stage[i] = STAGE_FORMATION
+                    new_stage[i] = Stage.FORMATION
         self.stage = new_stage
 
     def control(
@@ -289,7 +295,7 @@ class Formation:
                 idx
             ]
         stage = self.stage[idx]
-        s1 = stage == STAGE_COHESIVE
+        s1 = stage == Stage.COHESIVE
         if s1.any():
             centre, _ = area.circle
             out[s1] += forces.attraction(
@@ -324,46 +330,3 @@ def check_step(params: FormationParams, dt_s: float) -> None:
             f"dt_s={dt_s!r} is too coarse for k_F={params.k_F!r}, m={params.m!r}: "
             f"need dt_s < m/k_F = {params.m / params.k_F:.4g} s"
         )
-
-
-@dataclass
-class PeerTable:
-    """What each unit last heard of each other unit: position and time heard (stages travel
-    separately: refsim's units read each other's true stage).
-
-    The reference simulator's view of the swarm through a lossy network (§5; DESIGN "Radio and
-    formation are one loop"); :meth:`view` turns it into the ``known``/``known_mask`` the
-    controller takes. Agents keep their own peers from MAVLink (``swarmlink.agent``).
-    """
-
-    n_units: int
-    age_limit_s: float
-    z: np.ndarray = field(init=False)
-    heard_s: np.ndarray = field(init=False)
-
-    def __post_init__(self) -> None:
-        if self.n_units < 1:
-            raise ParameterError(f"PeerTable.n_units={self.n_units!r}: expected ≥ 1")
-        if not self.age_limit_s > 0:
-            raise ParameterError(f"PeerTable.age_limit_s={self.age_limit_s!r}: expected > 0 s")
-        self.z = np.zeros((self.n_units, self.n_units), np.complex128)
-        self.heard_s = np.full((self.n_units, self.n_units), -np.inf)
-
-    def grow(self, n_units: int) -> None:
-        extra = n_units - self.n_units
-        if extra <= 0:
-            return
-        self.z = np.pad(self.z, ((0, extra), (0, extra)))
-        self.heard_s = np.pad(self.heard_s, ((0, extra), (0, extra)), constant_values=-np.inf)
-        self.n_units = n_units
-
-    def hear(self, delivered: np.ndarray, z_sent: np.ndarray, now_s: float) -> None:
-        """``delivered[i, j]``: unit i received unit j's position ``z_sent[j]`` at ``now_s``."""
-        d = np.asarray(delivered, bool)
-        self.z = np.where(d, np.asarray(z_sent)[None, :], self.z)
-        self.heard_s = np.where(d, now_s, self.heard_s)
-
-    def view(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
-        mask = (now_s - self.heard_s) <= self.age_limit_s
-        np.fill_diagonal(mask, False)
-        return self.z, mask

@@ -1,13 +1,15 @@
-"""Clocks a process is given (DESIGN "Time"): nothing below the process layer reads the wall clock.
+"""The clocks a part's loop is given (docs/architecture.md, "Time"): nothing below reads the wall.
 
-One protocol, two clocks:
+One protocol, three clocks:
 
 * :class:`WallClock` -- simulation time runs at wall clock × speedup (``sitl`` mode, HIL users).
 * :class:`StepClock` -- simulation time moves only when someone calls :meth:`StepClock.advance` or
-  :meth:`StepClock.advance_to`. The orchestrator lock-steps many processes with it: in one process
-  it calls ``advance`` directly (``fast`` mode); across processes it sends each SITL a lock-step
-  command (``sitl.vehicle.MAV_CMD_SIM_STEP``: "run until t") and waits for the COMMAND_ACK that a
-  SITL sends once its simulation has reached t, which makes the ACKs a barrier.
+  :meth:`StepClock.advance_to`. Fast mode advances one for every loop; across processes a SITL
+  started ``--lockstep`` advances its own on each lock-step command
+  (:data:`swarmlink.adapters.mavlink.messages.MAV_CMD_SIM_STEP`: "run until t"), and ACKs once its
+  simulation has reached t, which makes the ACKs a barrier.
+* :class:`FollowClock` -- another process's time, heard now and then (an agent follows its
+  vehicle's ``time_boot_ms``), run on by a base clock between reports.
 
 A process loop asks ``now_s()`` how far it may run and ``real_s_until(t)`` how long (in real
 seconds) it may sleep before simulation time ``t`` arrives; ``math.inf`` means "only an external
@@ -102,3 +104,38 @@ class StepClock:
         """
         with self._cond:
             return self._cond.wait_for(lambda: self._now_s >= t_s, timeout=timeout_s)
+
+
+class FollowClock:
+    """Another process's sim time, as last heard, run on by ``base`` between reports; never
+    backwards, and 0 until the first report.
+
+    An agent follows its vehicle's ``time_boot_ms`` on ``WallClock(speedup)`` in sitl mode (so a
+    silent vehicle ages, and every agent of a run shares the sim time the vehicles are stepped
+    on), and on fast mode's :class:`StepClock`.
+    """
+
+    def __init__(self, base: Clock):
+        self.base = base
+        self._heard: tuple[float, float] | None = None  # (their t, our base t) of the latest news
+        self._last = 0.0
+
+    @property
+    def started(self) -> bool:
+        return self._heard is not None
+
+    def heard(self, t_s: float) -> None:
+        """The other side says it is ``t_s`` now; a repeat of the last report changes nothing."""
+        if self._heard is None or self._heard[0] != t_s:
+            self._heard = (t_s, self.base.now_s())
+
+    def now_s(self) -> float:
+        if self._heard is None:
+            return 0.0
+        self._last = max(self._last, self._heard[0] + self.base.now_s() - self._heard[1])
+        return self._last
+
+    def real_s_until(self, t_s: float) -> float:
+        if self._heard is None:
+            return math.inf
+        return self.base.real_s_until(self.base.now_s() + t_s - self.now_s())

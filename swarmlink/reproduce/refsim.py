@@ -1,13 +1,13 @@
 """The thesis' point-mass world (chapters 3–4), vectorised over units and seeded.
 
 Horizontal: each unit is a point mass under the formation controller, ``m z̈ = u (+ drag)``,
-integrated by :func:`swarmlink.formation.integrate` (semi-implicit Euler) at a fixed ``dt_s``.
+integrated by :func:`swarmlink.laws.formation.integrate` (semi-implicit Euler) at a fixed ``dt_s``.
 Vertical: free fall with drag from rest at the release altitude (4.2.17, exact solution 4.3.33), or a
 glider's constant sink rate, or none (the planar chapter-3 world, run for ``t_max_s``).
 
 Realistic terms (§4.4.2, §4.5): GPS noise σ on the positions the controllers use (velocities are
 taken as measured exactly, as from an INS), the actuator limit and range limit of
-:class:`~swarmlink.formation.FormationParams`, horizontal drag (4.4.4), and packet loss on the
+:class:`~swarmlink.laws.formation.FormationParams`, horizontal drag (4.4.4), and packet loss on the
 all-to-all position broadcast (each link drops independently; peers are then known by their last
 heard position until ``peer_age_limit_s``).
 """
@@ -23,14 +23,56 @@ from swarmlink.errors import ParameterError
 from swarmlink.laws import analysis, forces
 from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import (
-    STAGE_COHESIVE,
     Area,
     Formation,
     FormationParams,
-    PeerTable,
+    Stage,
     check_step,
     integrate,
 )
+
+
+@dataclass
+class PeerTable:
+    """What each unit last heard of each other unit: position and time heard (stages travel
+    separately: the simulated units read each other's true stage).
+
+    The reference simulator's view of the swarm through a lossy network (docs/theory.md §16);
+    :meth:`view` turns it into the ``known``/``known_mask`` the controller takes. Agents keep
+    their own peers from MAVLink (:mod:`swarmlink.parts.agent.controller`).
+    """
+
+    n_units: int
+    age_limit_s: float
+    z: np.ndarray = field(init=False)
+    heard_s: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.n_units < 1:
+            raise ParameterError(f"PeerTable.n_units={self.n_units!r}: expected ≥ 1")
+        if not self.age_limit_s > 0:
+            raise ParameterError(f"PeerTable.age_limit_s={self.age_limit_s!r}: expected > 0 s")
+        self.z = np.zeros((self.n_units, self.n_units), np.complex128)
+        self.heard_s = np.full((self.n_units, self.n_units), -np.inf)
+
+    def grow(self, n_units: int) -> None:
+        extra = n_units - self.n_units
+        if extra <= 0:
+            return
+        self.z = np.pad(self.z, ((0, extra), (0, extra)))
+        self.heard_s = np.pad(self.heard_s, ((0, extra), (0, extra)), constant_values=-np.inf)
+        self.n_units = n_units
+
+    def hear(self, delivered: np.ndarray, z_sent: np.ndarray, now_s: float) -> None:
+        """``delivered[i, j]``: unit i received unit j's position ``z_sent[j]`` at ``now_s``."""
+        d = np.asarray(delivered, bool)
+        self.z = np.where(d, np.asarray(z_sent)[None, :], self.z)
+        self.heard_s = np.where(d, now_s, self.heard_s)
+
+    def view(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
+        mask = (now_s - self.heard_s) <= self.age_limit_s
+        np.fill_diagonal(mask, False)
+        return self.z, mask
 
 
 @dataclass(frozen=True)
@@ -296,8 +338,8 @@ def simulate(cfg: RefSimConfig) -> RefSimResult:
         t_next = t + cfg.dt_s
         for a in range(len(cfg.areas)):
             members = np.flatnonzero(form.assignment == a)
-            was = prev_stage[members] == STAGE_COHESIVE
-            now = form.stage[members] != STAGE_COHESIVE
+            was = prev_stage[members] == Stage.COHESIVE
+            now = form.stage[members] != Stage.COHESIVE
             if members.size and was.any() and now.any() and not any(s.area == a for s in switches):
                 mean_alt = float(np.mean(alt[members])) if not planar else math.nan
                 travel = float(np.mean(alt0[members] - alt[members])) if not planar else math.nan

@@ -7,7 +7,7 @@ import traceback
 from collections.abc import Iterable
 from pathlib import Path
 
-import matplotlib
+from tqdm import tqdm
 
 from swarmlink.reproduce import Result, Run, load_runs
 
@@ -30,9 +30,6 @@ def reproduce(
 ) -> list[tuple[Run, Result]]:
     """Run each selected reproduction into ``out_dir``; a run that raises is reported as differing
     (with its error) and the others still run."""
-    matplotlib.use("Agg")
-    from tqdm import tqdm
-
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = select(only)
     done: list[tuple[Run, Result, float]] = []

@@ -3,7 +3,7 @@
 Every frame is a 29-bit extended ID laid out like DroneCAN: priority (bits 28–26), message type
 (bits 25–8), 0 (bit 7), source node ID (bits 6–0), so two nodes never send different data under one
 ID. The DBC lists each message with node ID 0 and is loaded with :data:`FRAME_ID_MASK`.
-:func:`encode` and :func:`decode` are pure (sans-I/O); buses come from :mod:`swarmlink.can.bus`.
+:func:`encode` and :func:`decode` are pure (sans-I/O); buses come from :mod:`swarmlink.adapters.can.bus`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from cantools.database.can import Message as DbcMessage
 
 from swarmlink.errors import ParameterError, ProtocolError
 
-DBC_NAME = "swarmlink.dbc"  # package data of swarmlink.can
+DBC_NAME = "swarmlink.dbc"  # package data of swarmlink.adapters.can
 FRAME_ID_MASK = 0x1FFFFF80  # keep priority and type, drop the source node ID (bits 6–0)
 NODE_ID_MASK = 0x7F  # bits 6–0: source node ID
 MAX_RADIO_NODE_ID = 125  # radios use 1..125

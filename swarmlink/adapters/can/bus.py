@@ -2,8 +2,7 @@
 
 A bus is named by one string, ``interface:channel``:
 
-* ``virtual:NAME`` — python-can's in-process virtual bus (one process, tests; fast mode calls
-  the radio endpoints directly);
+* ``virtual:NAME`` — python-can's in-process virtual bus (one process, tests);
 * ``remote:127.0.0.1:PORT`` (or ``remote:ws://127.0.0.1:PORT/``) — python-can-remote across
   processes through the server that :func:`make_server` starts (``swarmlink-radio bus``);
 * ``socketcan:can0`` — a real or vcan interface where the host has SocketCAN.
@@ -12,10 +11,15 @@ python-can-remote was chosen because it is a plain python-can interface (``inter
 registered by its entry point), its server is a stdlib HTTP/WebSocket server we can bind to
 127.0.0.1 with an OS-chosen port, and the server fans frames out through python-can's own virtual
 bus, so every client sees every other client's frames and never its own, as on a wire.
+
+Fast mode's buses are :class:`MemoryCanNetwork`'s: the same wire semantics in one thread, in send
+order, without the virtual bus's copy of every frame for every receiver.
 """
 
 from __future__ import annotations
 
+import threading
+from collections import deque
 from collections.abc import Sequence
 
 import can
@@ -93,3 +97,66 @@ def make_server(host: str = LOOPBACK, port: int = 0) -> RemoteServer:
 def remote_spec(port: int, host: str = LOOPBACK) -> str:
     """The ``open_bus`` spec of a server at host:port."""
     return f"remote:{host}:{port}"
+
+
+class MemoryCanNetwork:
+    """python-can buses in one process that hear each other as on a wire, never their own frames.
+
+    Delivery is immediate and in send order, so one thread stepping its buses is deterministic;
+    each bus's ``can_filters`` apply on delivery, and frames are shared, not copied (nothing of
+    ours changes a frame once sent).
+    """
+
+    def __init__(self) -> None:
+        self._buses: list[MemoryBus] = []
+
+    def bus(self, receive: Sequence[str] | None = None) -> MemoryBus:
+        """A new bus on this wire; ``receive`` names the DBC frames it reads, as in :func:`open_bus`."""
+        bus = MemoryBus(self, None if receive is None else receive_filters(receive))
+        self._buses.append(bus)
+        return bus
+
+    def _deliver(self, sender: MemoryBus, msg: can.Message) -> None:
+        for bus in self._buses:
+            if bus is not sender and bus._matches_filters(msg):
+                bus._put(msg)
+
+    def _leave(self, bus: MemoryBus) -> None:
+        if bus in self._buses:
+            self._buses.remove(bus)
+
+
+class MemoryBus(can.BusABC):
+    """One client of a :class:`MemoryCanNetwork` (python-can's backend hooks filled in)."""
+
+    def __init__(self, network: MemoryCanNetwork, can_filters: list | None):
+        self._network = network
+        self._queue: deque[can.Message] = deque()
+        self._cond = threading.Condition()
+        super().__init__(channel="memory", can_filters=can_filters)
+        self.channel_info = "swarmlink in-memory CAN"
+
+    def _apply_filters(self, filters: object) -> None:
+        pass  # BusABC keeps them; the network matches them on delivery
+
+    def _put(self, msg: can.Message) -> None:
+        with self._cond:
+            self._queue.append(msg)
+            self._cond.notify_all()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self._is_shutdown:
+            raise can.CanOperationError("recv on a shut-down memory bus")
+        with self._cond:
+            if not self._queue and timeout != 0:
+                self._cond.wait_for(lambda: bool(self._queue), timeout=timeout)
+            return (self._queue.popleft() if self._queue else None), True
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self._is_shutdown:
+            raise can.CanOperationError("send on a shut-down memory bus")
+        self._network._deliver(self, msg)
+
+    def shutdown(self) -> None:
+        self._network._leave(self)
+        super().shutdown()

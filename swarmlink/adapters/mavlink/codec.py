@@ -14,6 +14,17 @@ from pymavlink.dialects.v20 import common as mavlink
 from swarmlink.errors import ParameterError
 
 MAVLINK_V2_MAGIC = 0xFD  # MAVLink 2 start-of-frame byte (mavlink.io "Packet Serialization")
+MAVLINK_V1_MAGIC = 0xFE
+
+
+def source_system(data: bytes) -> int | None:
+    """The sender's system id from a datagram's first packet header (v2: byte 5, v1: byte 3),
+    without parsing it; None when the datagram does not start with a MAVLink packet."""
+    if len(data) >= 6 and data[0] == MAVLINK_V2_MAGIC:
+        return data[5]
+    if len(data) >= 4 and data[0] == MAVLINK_V1_MAGIC:
+        return data[3]
+    return None
 
 
 class Encoder:

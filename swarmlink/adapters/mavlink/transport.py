@@ -2,11 +2,12 @@
 the timeout contract, a backend fills in ``_recv_internal`` and ``_send_internal``).
 
 * :class:`UdpTransport` -- a real UDP socket, bound to 127.0.0.1 by default.
-* :class:`MemoryTransport` -- an address on a :class:`MemoryHub`, in one process (fast mode does
-  not need it: it calls the sans-I/O endpoints directly).
+* :class:`MemoryTransport` -- an address on a :class:`MemoryHub`, in one process: fast mode's
+  links between the same loops that sitl mode runs over UDP.
 
-A send to a peer that is gone is counted in ``send_errors`` and logged, never raised: a networked
-process must not die because a listener went away.
+A send the network refuses is counted in ``send_errors`` and logged, never raised: a networked
+process must not die because a listener went away. A datagram to an address nobody holds vanishes,
+as on UDP.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import select
 import socket
 import threading
 from abc import ABC, abstractmethod
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable, Sequence
 from typing import Self
 
 from swarmlink.errors import ParameterError
@@ -78,6 +79,18 @@ class Transport(ABC):
             return False
         return True
 
+    def drain(self, limit: int) -> list[tuple[bytes, Address]]:
+        """Up to ``limit`` datagrams that are waiting now, oldest first (a cap, so that a flood
+        cannot starve the loop that reads them)."""
+        out = []
+        while len(out) < limit and (item := self.recv(0.0)) is not None:
+            out.append(item)
+        return out
+
+    @abstractmethod
+    def wait(self, timeout_s: float) -> None:
+        """Block until a datagram may be waiting or ``timeout_s`` real seconds have passed."""
+
     @abstractmethod
     def _recv_internal(self, timeout_s: float | None) -> tuple[bytes, Address] | None: ...
 
@@ -134,6 +147,9 @@ class UdpTransport(Transport):
                 return None
             timeout_s = 0.0
 
+    def wait(self, timeout_s: float) -> None:
+        select.select([self._sock], [], [], max(0.0, timeout_s))
+
     def _send_internal(self, data: bytes, address: Address) -> None:
         if not isinstance(address, tuple):
             raise ParameterError(f"a UDP address is a (host, port) tuple, got {address!r}")
@@ -145,12 +161,21 @@ class UdpTransport(Transport):
         super().close()
 
 
-class MemoryHub:
-    """An in-memory datagram network: each address has a queue; delivery is immediate and ordered."""
+Tap = Callable[[bytes, Address, Address], None]  # (datagram, source, destination)
 
-    def __init__(self) -> None:
+
+class MemoryHub:
+    """An in-memory datagram network: each address has a queue; delivery is immediate and ordered.
+
+    ``tap`` sees every datagram sent (a recorder's view of links it has no socket on);
+    ``undeliverable`` counts datagrams to addresses nobody holds (they vanish, as on UDP).
+    """
+
+    def __init__(self, tap: Tap | None = None) -> None:
         self._queues: dict[Address, collections.deque[tuple[bytes, Address]]] = {}
         self._cond = threading.Condition()
+        self.tap = tap
+        self.undeliverable = 0
 
     def transport(self, address: Address) -> MemoryTransport:
         with self._cond:
@@ -160,12 +185,20 @@ class MemoryHub:
         return MemoryTransport(self, address)
 
     def _deliver(self, data: bytes, src: Address, dst: Address) -> None:
+        if self.tap is not None:
+            self.tap(data, src, dst)
         with self._cond:
             queue = self._queues.get(dst)
             if queue is None:
-                raise ConnectionRefusedError(f"no transport at {dst!r} on this hub")
+                self.undeliverable += 1
+                return
             queue.append((data, src))
             self._cond.notify_all()
+
+    def _wait(self, address: Address, timeout_s: float) -> None:
+        with self._cond:
+            queue = self._queues[address]
+            self._cond.wait_for(lambda: bool(queue), timeout=max(0.0, timeout_s))
 
     def _take(self, address: Address, timeout_s: float | None) -> tuple[bytes, Address] | None:
         with self._cond:
@@ -173,6 +206,11 @@ class MemoryHub:
             if not queue and timeout_s != 0.0:
                 self._cond.wait_for(lambda: bool(queue), timeout=timeout_s)
             return queue.popleft() if queue else None
+
+    def _take_many(self, address: Address, limit: int) -> list[tuple[bytes, Address]]:
+        with self._cond:
+            queue = self._queues[address]
+            return [queue.popleft() for _ in range(min(limit, len(queue)))]
 
     def _release(self, address: Address) -> None:
         with self._cond:
@@ -194,6 +232,14 @@ class MemoryTransport(Transport):
     def _recv_internal(self, timeout_s: float | None) -> tuple[bytes, Address] | None:
         return self._hub._take(self._address, timeout_s)
 
+    def wait(self, timeout_s: float) -> None:
+        self._hub._wait(self._address, timeout_s)
+
+    def drain(self, limit: int) -> list[tuple[bytes, Address]]:
+        if self._closed:
+            raise ParameterError("recv on a closed transport")
+        return self._hub._take_many(self._address, limit)
+
     def _send_internal(self, data: bytes, address: Address) -> None:
         self._hub._deliver(data, self._address, address)
 
@@ -201,3 +247,12 @@ class MemoryTransport(Transport):
         if not self._closed:
             self._hub._release(self._address)
         super().close()
+
+
+def wait_readable(transports: Sequence[Transport], timeout_s: float) -> None:
+    """Block until one of ``transports`` may have a datagram, or ``timeout_s`` has passed."""
+    socks = [t.fileno() for t in transports if isinstance(t, UdpTransport)]
+    if len(socks) == len(transports):
+        select.select(socks, [], [], max(0.0, timeout_s))
+    elif transports:
+        transports[0].wait(timeout_s)

@@ -1,6 +1,6 @@
 """`swarmlink-radio`: host emulated MicaZ radios, the RF medium, the bus server, or a recorder.
 
-    swarmlink-radio bus [--port 0]                         # prints the port, serves 127.0.0.1
+    swarmlink-radio bus [--port 0]     # serves 127.0.0.1; ready line: swarmlink-radio bus=SPEC port=N
     swarmlink-radio nodes --bus remote:127.0.0.1:PORT --nodes 1-5 --server-id 6 --law a,b,c,d,e
     swarmlink-radio nodes --bus ... --nodes 6 --role server
     swarmlink-radio medium --bus ... --layout table5.3 [--moving]
@@ -12,29 +12,38 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import logging
 import math
-import signal
 import sys
-import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 
+import can
 import numpy as np
 
 from swarmlink.adapters.can import MAX_RADIO_NODE_ID
-from swarmlink.adapters.can.bus import LOOPBACK, TRANSPORT_ERRORS, make_server, open_bus, shutdown
+from swarmlink.adapters.can.bus import (
+    LOOPBACK,
+    TRANSPORT_ERRORS,
+    make_server,
+    open_bus,
+    remote_spec,
+    shutdown,
+)
 from swarmlink.adapters.can.record import record
+from swarmlink.adapters.contracts import announce
 from swarmlink.errors import ParameterError
 from swarmlink.laws.channel import Medium
 from swarmlink.laws.power import LAWS
+from swarmlink.parts.clock import WallClock
+from swarmlink.parts.daemon import StopFlag, run_daemon
 from swarmlink.parts.radio import table53
 from swarmlink.parts.radio.air import Air
-from swarmlink.parts.radio.loop import Router, serve
-from swarmlink.parts.radio.node import DEFAULT_LAW, ROLES, NodeConfig, RadioNode
+from swarmlink.parts.radio.loop import RadioLoop, Router
+from swarmlink.parts.radio.node import DEFAULT_LAW, NodeConfig, RadioNode, Role
 
-log = logging.getLogger("swarmlink-radio")
+PROGRAM = "swarmlink-radio"
+log = logging.getLogger(PROGRAM)
 COMMANDS = ("bus", "nodes", "medium", "record")
 DEFAULT_NODE = NodeConfig(node_id=1, server_id=2)  # the CLI's defaults come from here
 
@@ -70,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("-v", "--verbose", action="store_true")
     n = sub.choices["nodes"]
     n.add_argument("--nodes", default="1", help="node IDs hosted here, e.g. 1-50")
-    n.add_argument("--role", choices=ROLES, default=DEFAULT_NODE.role)
+    n.add_argument("--role", choices=tuple(Role), type=Role, default=DEFAULT_NODE.role)
     n.add_argument("--law", default=None,
                    help="one law, or a comma list assigned to the nodes in order, of "
                    f"{sorted(LAWS)}; default by role: {DEFAULT_LAW}")
@@ -127,22 +136,6 @@ def _medium(args: argparse.Namespace) -> Air:
     return Air(ids, pos, Medium(len(ids), params, np.random.default_rng(args.seed)))
 
 
-@contextlib.contextmanager
-def _stopper() -> Iterator[list[bool]]:
-    """SIGTERM/SIGINT set a flag the loops poll; the previous handlers come back afterwards."""
-    stop = [False]
-
-    def handler(signum: int, frame: object) -> None:
-        stop[0] = True
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        yield stop
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help"):
@@ -151,50 +144,71 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if getattr(args, "verbose", False) else logging.INFO,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stderr)
     logging.getLogger("can_remote").setLevel(logging.WARNING)  # it logs every connection at INFO
-    try:
-        with _stopper() as stop:
-            return _run(args, stop)
-    except ParameterError as err:
-        print(f"swarmlink-radio: {err}", file=sys.stderr)
-        return 2
-
-
-def _run(args: argparse.Namespace, stop: list[bool]) -> int:
     if args.command == "bus":
-        server = make_server(args.host, args.port)
-        print(server.server_port, flush=True)
-        log.info("bus server on ws://%s:%d/ (open_bus spec remote:%s:%d)",
-                 args.host, server.server_port, args.host, server.server_port)
-        server.timeout = 0.2
-        while not stop[0]:
-            server.handle_request()
-        server.server_close()
-        return 0
-    duration = args.duration_s or None
-    bus = open_bus(args.bus)
+        return _bus_server(args)
+    if args.command == "record":
+        return _record(args)
+    return _radios(args)
+
+
+def _bus_server(args: argparse.Namespace) -> int:
     try:
-        if args.command == "record":
-            print("ready", flush=True)
-            n = record(bus, args.out, duration or float("inf"), max_frames=args.max_frames,
-                       should_stop=lambda: stop[0])
-            log.info("recorded %d frames to %s", n, args.out)
-            return 0
-        endpoints: list[RadioNode] | list[Air] = (
-            _nodes(args) if args.command == "nodes" else [_medium(args)]
-        )
-        router = Router(endpoints)
-        log.info("%s up on %s: %s", args.command, args.bus, ", ".join(map(repr, endpoints)))
-        print("ready", flush=True)
-        serve(router, bus, time.monotonic, duration, should_stop=lambda: stop[0])
-        for e in endpoints:
-            log.info("%r: bad frames %d", e, e.bad_frame_count)
-        log.info("endpoint failures and send errors: %d", router.error_count)
+        server = make_server(args.host, args.port)
+    except (ParameterError, OSError) as err:
+        print(f"{PROGRAM}: {err}", file=sys.stderr)
+        return 2
+    port = server.server_port
+    announce(PROGRAM, bus=remote_spec(port, args.host), port=port)
+    log.info("bus server on ws://%s:%d/", args.host, port)
+    server.timeout = 0.2
+    with StopFlag() as stop:
+        while not stop():
+            server.handle_request()
+    server.server_close()
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    try:
+        bus = open_bus(args.bus)
+    except (ParameterError, OSError, can.CanError) as err:
+        print(f"{PROGRAM}: {err}", file=sys.stderr)
+        return 2
+    try:
+        with StopFlag() as stop:
+            announce(PROGRAM, record=args.out, bus=args.bus)
+            n = record(bus, args.out, args.duration_s or math.inf, max_frames=args.max_frames,
+                       should_stop=stop)
+        log.info("recorded %d frames to %s", n, args.out)
         return 0
     except TRANSPORT_ERRORS as err:
         log.error("bus %s lost: %s: %s", args.bus, type(err).__name__, err)
         return 1
     finally:
         shutdown(bus)
+
+
+def _radios(args: argparse.Namespace) -> int:
+    """``nodes`` and ``medium``: endpoints behind a RadioLoop on the bus, on the wall clock."""
+
+    def build() -> tuple[RadioLoop, dict[str, object]]:
+        endpoints: list[RadioNode] | list[Air] = (
+            _nodes(args) if args.command == "nodes" else [_medium(args)]
+        )
+        loop = RadioLoop(Router(endpoints), open_bus(args.bus), WallClock(), bus_name=f"bus {args.bus}")
+        log.info("%s up on %s: %s", args.command, args.bus, ", ".join(map(repr, endpoints)))
+        what = args.nodes if args.command == "nodes" else args.layout
+        return loop, {args.command: what, "bus": args.bus}
+
+    def until(loop: RadioLoop) -> bool:
+        return bool(args.duration_s) and loop.clock.now_s() >= args.duration_s
+
+    def finish(loop: RadioLoop) -> None:
+        for e in loop.router.endpoints:
+            log.info("%r: bad frames %d", e, e.bad_frame_count)
+        log.info("endpoint failures and send errors: %d", loop.router.error_count)
+
+    return run_daemon(PROGRAM, build, until=until, finish=finish)
 
 
 if __name__ == "__main__":

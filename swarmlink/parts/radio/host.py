@@ -1,72 +1,95 @@
-"""The radio host of a sitl-mode run: every unit's MicaZ firmware and the RF medium, one process.
+"""A scenario's radios: every unit's MicaZ firmware and the RF medium between them.
 
-The same objects as fast mode (:func:`swarmlink.swarm.radio_nodes`, :func:`swarmlink.swarm.air`),
-served on a real python-can bus at the scenario's speedup. It writes the run's CAN log itself
-(every frame it reads and sends): a recorder on the far side of the bus server fell behind with 25
-radios on two cores and kept 15% of the frames.
+The swarm's radios are mesh peers (thesis §5.1): every unit broadcasts once per ``RADIO_PERIOD_S``,
+the medium reports who heard whom (RADIO_RSSI), and the hub relays positions over exactly those
+links. Fast mode polls :func:`swarm_router` in a :class:`~swarmlink.parts.radio.loop.RadioLoop` on
+an in-memory bus; a sitl-mode run serves the same loop in this process's ``main``, on the run's bus
+server at the scenario's speedup. The radio host writes the run's CAN log itself (every frame it
+reads and sends): a recorder on the far side of the bus server fell behind with 25 radios on two
+cores and kept 15 % of the frames.
 
-    python -m swarmlink.radiohost --scenario FILE|default --bus remote:127.0.0.1:PORT \\
+    python -m swarmlink.parts.radio.host --scenario FILE|default --bus remote:127.0.0.1:PORT \\
         [--can-log can.blf] [--counters radio.json]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from swarmlink.adapters.can.bus import TRANSPORT_ERRORS, open_bus, shutdown
-from swarmlink.errors import SwarmlinkError
-from swarmlink.parts.radio.loop import Router, serve
-from swarmlink.procutil import add_scenario_args, scenario_from, sim_clock, stop_flag
-from swarmlink.swarm import CanLog, air, radio_nodes
+import numpy as np
+
+from swarmlink.adapters.can.bus import open_bus
+from swarmlink.adapters.can.record import CanLog
+from swarmlink.laws.channel import Medium
+from swarmlink.parts.clock import WallClock
+from swarmlink.parts.daemon import run_daemon
+from swarmlink.parts.radio.air import Air
+from swarmlink.parts.radio.loop import RadioLoop, Router
+from swarmlink.parts.radio.node import NodeConfig, RadioNode, Role
+from swarmlink.scenario import Scenario
+from swarmlink.scenario.args import add_scenario_args, scenario_from
+
+RADIO_PERIOD_S = 1.0  # one position-size broadcast per unit per second on the radio mesh
+TICK_S = 0.05  # sim seconds between the radios' ticks in the radio host
+#: what the radio host reads off the bus: the agents' positions and any reconfiguration
+RECEIVES = ("RADIO_POSITION", "RADIO_CONFIG")
+
+
+def swarm_radios(scn: Scenario) -> list[RadioNode]:
+    """One mesh peer per unit, node id = unit + 1, running the scenario's ``radio.law``."""
+    return [
+        RadioNode(NodeConfig(node_id=k + 1, role=Role.PEER, law=scn.radio.law,
+                             r_t_dbm=scn.radio.R_t_dbm, period_s=RADIO_PERIOD_S))
+        for k in range(scn.n_units)
+    ]
+
+
+def swarm_air(scn: Scenario) -> Air:
+    """The medium between the units' radios, at their release positions until they report."""
+    z = scn.release_positions()
+    pos = np.c_[z.real, z.imag, np.full(z.size, scn.units.alt_m)]
+    medium = Medium(scn.n_units, scn.radio.channel_params(), rng=np.random.default_rng(scn.seed))
+    return Air(list(range(1, scn.n_units + 1)), pos, medium)
+
+
+def swarm_router(scn: Scenario) -> Router:
+    return Router([*swarm_radios(scn), swarm_air(scn)])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="swarmlink-radiohost", description=__doc__)
+    p = argparse.ArgumentParser(prog="swarmlink-radiohost", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scenario_args(p)
     p.add_argument("--bus", required=True, help="python-can bus spec, e.g. remote:127.0.0.1:PORT")
     p.add_argument("--can-log", default=None, help="write the bus here (.blf or .asc)")
     p.add_argument("--counters", default=None,
                    help="JSON file written at exit: packets and energy per node, sim seconds")
     args = p.parse_args(argv)
-    logging.basicConfig(
-        level=logging.WARNING, format="%(asctime)s radiohost %(levelname)s %(message)s"
-    )
-    try:
+    logging.basicConfig(level=logging.WARNING,
+                        format="%(asctime)s radiohost %(levelname)s %(message)s")
+    log: CanLog | None = None
+
+    def build() -> tuple[RadioLoop, dict[str, object]]:
+        nonlocal log
         scn = scenario_from(args)
-        bus = open_bus(args.bus, receive=("RADIO_POSITION", "RADIO_CONFIG"))
-    except (SwarmlinkError, ValueError, OSError) as err:
-        print(f"swarmlink-radiohost: {err}", file=sys.stderr)
-        return 2
-    try:
+        router = swarm_router(scn)
         log = CanLog(Path(args.can_log) if args.can_log else None, scn.n_units)
-        router = Router([*radio_nodes(scn), air(scn)])
-    except (SwarmlinkError, ValueError, OSError) as err:
-        print(f"swarmlink-radiohost: {err}", file=sys.stderr)
-        shutdown(bus)
-        return 2
-    should_stop = stop_flag()
-    print("ready", flush=True)
-    clock = sim_clock(scn.speedup)
-    try:
-        serve(router, bus, clock=clock, should_stop=should_stop, tick_s=0.05,
-              record=log.on_frame)  # every frame it reads and sends
-    except TRANSPORT_ERRORS as err:  # the bus server died: nothing left to serve
-        print(f"swarmlink-radiohost: bus {args.bus} lost: {type(err).__name__}: {err}",
-              file=sys.stderr)
-        return 1
-    finally:
-        shutdown(bus)
+        bus = open_bus(args.bus, receive=RECEIVES)
+        loop = RadioLoop(router, bus, WallClock(scn.speedup), TICK_S, record=log.on_frame,
+                         bus_name=f"bus {args.bus}")
+        return loop, {"units": scn.n_units, "bus": args.bus}
+
+    def finish(loop: RadioLoop) -> None:
+        assert log is not None
         log.close()
         if args.counters:
-            with open(args.counters, "w") as fh:
-                json.dump({"radio_tx": log.radio_tx.tolist(), "energy_mJ": log.energy_mJ.tolist(),
-                           "sim_s": clock()}, fh)
-    return 0
+            log.counters(loop.clock.now_s()).write(Path(args.counters))
+
+    return run_daemon("swarmlink-radiohost", build, finish=finish)
 
 
 if __name__ == "__main__":

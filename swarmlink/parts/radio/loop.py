@@ -1,15 +1,14 @@
 """Wiring sans-I/O radio endpoints (RadioNode, Air) to each other and to a python-can bus.
 
 :class:`Router` delivers frames between the endpoints one process hosts exactly as a bus does
-(everyone but the sender), so in-memory stepping (``run_lockstep`` for the chapter-5 emulation,
-:meth:`Router.tick`/:meth:`Router.receive` from fast mode's loop) and ``serve`` (a real python-can
-bus, a clock: sitl mode) run the same objects.
+(everyone but the sender); :class:`RadioLoop` puts a router on a bus with a clock (the radio host,
+``swarmlink-radio``, and fast mode's in-memory bus), and :func:`run_lockstep` steps one alone for
+the chapter-5 emulation.
 """
 
 from __future__ import annotations
 
 import logging
-import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Protocol
@@ -17,7 +16,9 @@ from typing import Protocol
 import can
 
 from swarmlink.adapters.can import BROADCAST, addressee, decode
-from swarmlink.errors import ParameterError, ProtocolError
+from swarmlink.adapters.can.bus import TRANSPORT_ERRORS, shutdown
+from swarmlink.errors import LinkLostError, ParameterError, ProtocolError
+from swarmlink.parts.clock import Clock
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +28,7 @@ MAX_DRAIN = 200  # frames read from the bus in a row before the endpoints get th
 
 class Endpoint(Protocol):
     """A bus participant. One with a ``node_id`` attribute (a radio) declares that it acts only on
-    frames addressed to it or to every node (:func:`swarmlink.can.addressee`); one without (the
+    frames addressed to it or to every node (:func:`swarmlink.adapters.can.addressee`); one without (the
     medium) sees every frame."""
 
     def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]: ...
@@ -117,44 +118,71 @@ def run_lockstep(router: Router, duration_s: float, dt_s: float) -> int:
     return ticks + 1
 
 
-def serve(
-    router: Router,
-    bus: can.BusABC,
-    clock: Callable[[], float] = time.monotonic,
-    duration_s: float | None = None,
-    tick_s: float = 0.005,
-    should_stop: Callable[[], bool] = lambda: False,
-    record: Callable[[can.Message], None] | None = None,
-) -> None:
-    """Run the router on a python-can bus with ``clock`` until duration_s passes or should_stop().
+class RadioLoop:
+    """A :class:`Router`'s endpoints on a python-can bus, ticked every ``tick_s`` of ``clock``.
 
-    ``record`` sees every frame read from the bus and every frame sent on it; a send that fails
-    is counted in ``router.error_count`` and not recorded, so the log holds what was on the wire.
+    The radio host serves it on the run's bus server; fast mode polls the same loop on an
+    in-memory bus. ``record`` sees every frame read from the bus and every frame sent on it; a
+    send that fails is counted in ``router.error_count`` and not recorded, so the log holds what
+    was on the wire. A bus that goes away ends the loop (:class:`~swarmlink.errors.LinkLostError`):
+    radios without a medium have nothing left to do.
     """
-    start = clock()
-    next_tick = start
 
-    def send(frames: list[can.Message]) -> None:
+    def __init__(
+        self,
+        router: Router,
+        bus: can.BusABC,
+        clock: Clock,
+        tick_s: float = 0.005,
+        record: Callable[[can.Message], None] | None = None,
+        bus_name: str = "bus",
+    ):
+        self.router, self.bus, self.clock = router, bus, clock
+        self.tick_s = tick_s
+        self.bus_name = bus_name  # for messages: "bus remote:127.0.0.1:PORT"
+        self.record = record
+        self._next_tick = clock.now_s()
+        self._held: can.Message | None = None  # a frame :meth:`wait` read ahead
+
+    def poll(self) -> float:
+        try:
+            self._drain()
+            now = self.clock.now_s()
+            if now >= self._next_tick:
+                self._send(self.router.tick(now))
+                self._next_tick = max(self._next_tick + self.tick_s, now)
+        except TRANSPORT_ERRORS as err:
+            raise LinkLostError(f"{self.bus_name} lost: {type(err).__name__}: {err}") from err
+        return self.clock.real_s_until(self._next_tick)
+
+    def _drain(self) -> None:
+        """Everything waiting, not one frame per tick (it would pile up), up to MAX_DRAIN."""
+        msg, self._held = self._held or self.bus.recv(timeout=0.0), None
+        drained = 0
+        while msg is not None:
+            if self.record is not None:
+                self.record(msg)
+            self._send(self.router.receive(msg, self.clock.now_s()))
+            drained += 1
+            msg = self.bus.recv(timeout=0.0) if drained < MAX_DRAIN else None
+
+    def _send(self, frames: list[can.Message]) -> None:
         for m in frames:
             try:
-                bus.send(m)
+                self.bus.send(m)
             except can.CanError as err:
-                router.error_count += 1
+                self.router.error_count += 1
                 log.warning("bus send failed for 0x%08X: %s", m.arbitration_id, err)
                 continue
-            if record is not None:
-                record(m)
+            if self.record is not None:
+                self.record(m)
 
-    while not should_stop() and (duration_s is None or clock() - start < duration_s):
-        msg = bus.recv(timeout=max(0.0, next_tick - clock()))
-        drained = 0
-        while msg is not None:  # everything waiting, not one frame per tick (it would pile up)
-            if record is not None:
-                record(msg)
-            send(router.receive(msg, clock()))
-            drained += 1
-            msg = bus.recv(timeout=0.0) if drained < MAX_DRAIN else None
-        now = clock()
-        if now >= next_tick:
-            send(router.tick(now))
-            next_tick = max(next_tick + tick_s, now)
+    def wait(self, timeout_s: float) -> None:
+        if self._held is None:
+            try:
+                self._held = self.bus.recv(timeout=max(0.0, timeout_s))
+            except TRANSPORT_ERRORS as err:
+                raise LinkLostError(f"{self.bus_name} lost: {type(err).__name__}: {err}") from err
+
+    def close(self) -> None:
+        shutdown(self.bus)

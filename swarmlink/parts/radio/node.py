@@ -22,6 +22,7 @@ import collections
 import logging
 import math
 from dataclasses import dataclass, replace
+from enum import StrEnum
 
 import can
 import numpy as np
@@ -42,8 +43,15 @@ from swarmlink.laws.power import LAWS, AllToAll, Observation, PowerLaw, make_law
 
 log = logging.getLogger(__name__)
 
-ROLES = ("client", "server", "peer")
-DEFAULT_LAW = {"client": "centralised_linear", "server": "fixed", "peer": "all_to_all"}
+class Role(StrEnum):
+    """What a radio is in its network (the DBC's RADIO_CONFIG role signal spells them the same)."""
+
+    CLIENT = "client"  # of one server (§5.2)
+    SERVER = "server"
+    PEER = "peer"  # of a mesh (§5.1)
+
+
+DEFAULT_LAW = {Role.CLIENT: "centralised_linear", Role.SERVER: "fixed", Role.PEER: "all_to_all"}
 MESH_KAPPA = 0.5  # all-to-all gain a = −κ/Â_i from the first feedback round (our choice, see below)
 HISTORY_LEN = 10_000  # law steps kept for plots and tests
 
@@ -53,8 +61,8 @@ class NodeConfig:
     """One radio's configuration; every field checked here, once."""
 
     node_id: int
-    role: str = "client"
-    law: str = DEFAULT_LAW["client"]
+    role: Role = Role.CLIENT
+    law: str = DEFAULT_LAW[Role.CLIENT]
     r_t_dbm: float = -70.0  # thesis Table 5.3 experiments: R_t = −70 dBm
     server_id: int = 0  # the server a client talks to (0: none yet)
     pa_level: int = cc2420.PA_LEVEL_MAX  # start (or fixed) power: P_max (Remark 5.1.4)
@@ -65,19 +73,22 @@ class NodeConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.node_id, int) and 1 <= self.node_id <= MAX_RADIO_NODE_ID):
             raise ParameterError(f"node_id={self.node_id!r}: expected 1..{MAX_RADIO_NODE_ID}")
-        if self.role not in ROLES:
-            raise ParameterError(f"node {self.node_id} role={self.role!r}: expected one of {ROLES}")
+        if self.role not in tuple(Role):
+            raise ParameterError(
+                f"node {self.node_id} role={self.role!r}: expected one of {', '.join(Role)}"
+            )
+        object.__setattr__(self, "role", Role(self.role))
         if self.law not in LAWS:
             raise ParameterError(f"node {self.node_id} law={self.law!r}: expected one of {sorted(LAWS)}")
-        if self.role == "client" and not 1 <= self.server_id <= MAX_RADIO_NODE_ID:
+        if self.role == Role.CLIENT and not 1 <= self.server_id <= MAX_RADIO_NODE_ID:
             raise ParameterError(f"node {self.node_id}: a client needs server_id 1..{MAX_RADIO_NODE_ID}")
-        if self.role == "client" and self.server_id == self.node_id:
+        if self.role == Role.CLIENT and self.server_id == self.node_id:
             raise ParameterError(f"node {self.node_id}: a client cannot be its own server")
-        if self.role == "server" and self.law != "fixed":
+        if self.role == Role.SERVER and self.law != "fixed":
             raise ParameterError(f"node {self.node_id}: a server runs law fixed")
-        if self.role == "peer" and self.law not in ("all_to_all", "fixed"):
+        if self.role == Role.PEER and self.law not in ("all_to_all", "fixed"):
             raise ParameterError(f"node {self.node_id}: a peer runs all_to_all or fixed")
-        if self.role == "client" and self.law == "all_to_all":
+        if self.role == Role.CLIENT and self.law == "all_to_all":
             raise ParameterError(f"node {self.node_id}: all_to_all is a peer law")
         if not (0 <= self.pa_level <= cc2420.PA_LEVEL_MAX):
             raise ParameterError(f"node {self.node_id} pa_level={self.pa_level}: expected 0..31")
@@ -165,7 +176,7 @@ class RadioNode:
         self._account(now_s)
         if now_s >= self._next_tx_s:
             self._next_tx_s = max(self._next_tx_s + self.config.period_s, now_s)
-            if self.config.role != "server":
+            if self.config.role != Role.SERVER:
                 out.append(self._transmit(now_s))
         if now_s >= self._next_status_s:
             self._next_status_s = max(self._next_status_s + self.config.status_period_s, now_s)
@@ -209,7 +220,7 @@ class RadioNode:
 
     def _transmit(self, now_s: float) -> can.Message:
         cfg = self.config
-        if cfg.role == "peer":
+        if cfg.role == Role.PEER:
             self._mesh_step()
         elif self._sent is not None:  # close the last packet's exchange
             if not self._stepped:
@@ -224,7 +235,7 @@ class RadioNode:
         self._peer_mw = {}
         self._stepped = False
         self._send_air()
-        dest = cfg.server_id if cfg.role == "client" else BROADCAST
+        dest = cfg.server_id if cfg.role == Role.CLIENT else BROADCAST
         return encode(
             "RADIO_TX", cfg.node_id, now_s, seq=self.seq, pa_level=self.pa_level, law=cfg.law,
             dest=dest, tx_dbm=round(self.tx_dbm, 2),
@@ -243,7 +254,7 @@ class RadioNode:
 
     def _apply_config(self, f: Frame) -> None:
         new = replace(
-            self.config, law=str(f["law"]), role=str(f["role"]), server_id=int(f["server"]),
+            self.config, law=str(f["law"]), role=Role(str(f["role"])), server_id=int(f["server"]),
             pa_level=int(f["pa_level"]), r_t_dbm=float(f["r_t_dbm"]),
             period_s=float(f["period_ms"]) / 1000.0,
         )
@@ -260,7 +271,7 @@ class RadioNode:
             return []
         self.rx_count += 1
         rssi = self._register_dbm(float(f["rssi_dbm"]))
-        if f["kind"] == "data" and cfg.role in ("server", "peer"):
+        if f["kind"] == "data" and cfg.role in (Role.SERVER, Role.PEER):
             self._send_air()
             return [
                 encode(
@@ -269,7 +280,7 @@ class RadioNode:
                 )
             ]
         if (
-            f["kind"] == "ack" and cfg.role == "client" and f["transmitter"] == cfg.server_id
+            f["kind"] == "ack" and cfg.role == Role.CLIENT and f["transmitter"] == cfg.server_id
             and f["seq"] == self.seq
         ):
             self._pending["rssi_from_server_dbm"] = rssi
@@ -280,11 +291,11 @@ class RadioNode:
         cfg = self.config
         if f["seq"] != self.seq:
             return  # a late ACK of an earlier packet
-        if cfg.role == "client" and f.node_id == cfg.server_id:
+        if cfg.role == Role.CLIENT and f.node_id == cfg.server_id:
             self._pending["rssi_at_server_dbm"] = float(f["rssi_dbm"])
             self._pending["server_tx_dbm"] = float(f["tx_dbm"])
             self._client_step(now_s)
-        elif cfg.role == "peer":
+        elif cfg.role == Role.PEER:
             self._peer_mw[f.node_id] = 10.0 ** (float(f["rssi_dbm"]) / 10.0)
 
     def _client_step(self, now_s: float) -> None:

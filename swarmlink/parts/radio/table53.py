@@ -13,7 +13,7 @@ import numpy as np
 
 from swarmlink.laws.channel import ChannelParams, Medium
 from swarmlink.parts.radio.air import Air, Motion
-from swarmlink.parts.radio.node import NodeConfig, RadioNode
+from swarmlink.parts.radio.node import NodeConfig, RadioNode, Role
 
 LAWS_TABLE_5_3 = (  # thesis Table 5.3, clients 1..5
     "centralised_linear",
@@ -65,7 +65,7 @@ def nodes(period_s: float = PERIOD_S) -> list[RadioNode]:
                              period_s=period_s))
         for nid, law in zip(CLIENT_IDS, LAWS_TABLE_5_3, strict=True)
     ]
-    out.append(RadioNode(NodeConfig(node_id=SERVER_ID, role="server", law="fixed",
+    out.append(RadioNode(NodeConfig(node_id=SERVER_ID, role=Role.SERVER, law="fixed",
                                     period_s=period_s)))
     return out
 

@@ -1,8 +1,8 @@
 """``swarmlink-sitl``: one JSBSim glider per process, a MAVLink 2 UDP server on 127.0.0.1.
 
 Ports derive from ``--instance I`` like ArduPilot SITL: system id I+1, UDP port BASE_PORT + 10·I
-(``--port`` overrides; 0 lets the OS choose). The bound address is printed first, as
-``swarmlink-sitl sysid=N udp=HOST:PORT``, so a parent process can read it.
+(``--port`` overrides; 0 lets the OS choose). The bound address is its ready line
+(:mod:`swarmlink.adapters.contracts`), ``swarmlink-sitl sysid=N udp=HOST:PORT``.
 """
 
 from __future__ import annotations
@@ -10,22 +10,19 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import threading
 import time
 from collections.abc import Sequence
 
-from swarmlink.adapters.mavlink.transport import Transport, UdpTransport, parse_udp_url
+from swarmlink.adapters.mavlink.transport import UdpTransport, parse_udp_url
 from swarmlink.errors import ParameterError
 from swarmlink.parts.clock import Clock, StepClock, WallClock
-from swarmlink.parts.vehicle.fdm import DEFAULT_AIRCRAFT, InitialState
-from swarmlink.parts.vehicle.node import SitlNode, make_node
-
-log = logging.getLogger("sitl")
+from swarmlink.parts.daemon import run_daemon
+from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
+from swarmlink.parts.vehicle.loop import VehicleLoop
+from swarmlink.parts.vehicle.node import make_node
 
 BASE_PORT = 5760  # ArduPilot SITL's SERIAL0 base port (there TCP), here the UDP server port
 PORT_STRIDE = 10  # ArduPilot SITL: instance I uses base + 10·I
-MAX_DRAIN = 256  # datagrams handled per loop turn, so a flood cannot stall the simulation
-MAX_SLEEP_S = 0.1  # longest socket wait (real s) when only an external step can wake us
 
 # Defaults: PX4 SITL's home (Zurich), 300 m above the terrain there.
 DEFAULT_LAT_DEG = 47.397742
@@ -70,46 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class SitlServer:
-    """A :class:`SitlNode` behind a transport, paced by its clock."""
-
-    def __init__(self, node: SitlNode, transport: Transport):
-        self.node = node
-        self.transport = transport
-        self.stop = threading.Event()
-
-    @property
-    def udp(self) -> UdpTransport:
-        if not isinstance(self.transport, UdpTransport):
-            raise ParameterError("this SITL server is not on UDP")
-        return self.transport
-
-    def flush(self) -> None:
-        packets = self.node.data_to_send()
-        if not packets:
-            return
-        for addr in self.node.destinations():
-            for pkt in packets:
-                self.transport.send(pkt, addr)
-
-    def serve(self, duration_s: float | None = None) -> None:
-        node, clock = self.node, self.node.clock
-        while not self.stop.is_set():
-            node.advance()
-            self.flush()
-            if duration_s is not None and node.time_s >= duration_s:
-                break
-            wait = min(clock.real_s_until(node.next_tick_s()), MAX_SLEEP_S)
-            item = self.transport.recv(wait)
-            n = 0
-            while item is not None:
-                node.receive(*item)
-                n += 1
-                item = self.transport.recv(0.0) if n < MAX_DRAIN else None
-            self.flush()
-
-
-def make_server(args: argparse.Namespace, clock: Clock | None = None) -> SitlServer:
+def make_loop(args: argparse.Namespace, clock: Clock | None = None) -> VehicleLoop:
     """Build the glider, endpoint, clock and socket the arguments describe."""
     if args.instance < 0 or args.instance > 254:
         raise ParameterError(f"--instance must be in 0..254, got {args.instance}")
@@ -124,27 +82,23 @@ def make_server(args: argparse.Namespace, clock: Clock | None = None) -> SitlSer
         clock = StepClock() if args.lockstep else WallClock(args.speedup)
     node = make_node(init, clock, args.instance + 1, args.aircraft, args.fdm_rate_hz, outs,
                      unix_epoch_s=time.time())
-    return SitlServer(node, UdpTransport(args.bind, port))
+    return VehicleLoop(node, UdpTransport(args.bind, port))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    try:
-        server = make_server(args)
-    except ParameterError as err:
-        print(f"swarmlink-sitl: {err}", file=sys.stderr)
-        return 2
-    host, port = server.udp.local_address
-    print(f"swarmlink-sitl sysid={server.node.endpoint.system_id} udp={host}:{port}", flush=True)
-    try:
-        server.serve(args.duration_s)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.transport.close()
-    return 0
+
+    def build() -> tuple[VehicleLoop, dict[str, object]]:
+        loop = make_loop(args)
+        host, port = loop.transport.local_address  # type: ignore[misc]
+        return loop, {"sysid": loop.node.endpoint.system_id, "udp": f"{host}:{port}"}
+
+    def done(loop: VehicleLoop) -> bool:
+        return args.duration_s is not None and loop.node.time_s >= args.duration_s
+
+    return run_daemon("swarmlink-sitl", build, until=done)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -1,14 +1,15 @@
 """The vehicle's MAVLink 2 face, sans-I/O (h11 style): datagrams + peer + sim time in, events and
-packets out. Sockets and clocks live in :mod:`sitl.node` and :mod:`sitl.cli`.
+packets out. The clock lives in :mod:`~swarmlink.parts.vehicle.node`, the socket in
+:mod:`~swarmlink.parts.vehicle.loop`.
 
-What it speaks (issue 4, item 3):
+What it speaks:
 
 * streams, scheduled on sim time: HEARTBEAT 1 Hz, GLOBAL_POSITION_INT 10 Hz, ATTITUDE 10 Hz,
   SYS_STATUS 1 Hz (``errors_comm`` = rejected input), EXTENDED_SYS_STATE 1 Hz, SYSTEM_TIME 1 Hz,
   HOME_POSITION every 5 s; TIMESYNC answered; STATUSTEXT at touchdown;
 * COMMAND_LONG / COMMAND_INT: SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
   REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_CHANGE_SPEED (guided airspeed), and
-  :data:`MAV_CMD_SIM_STEP` (lock-step);
+  ``MAV_CMD_SIM_STEP`` (lock-step, :mod:`swarmlink.adapters.mavlink.messages`);
   everything else gets MAV_RESULT_UNSUPPORTED -- every command addressed to us gets a COMMAND_ACK;
 * SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (position-only -> orbit the point, velocity-only ->
   track the course; altitude and z velocity ignored: a glider cannot hold height) and
@@ -30,58 +31,36 @@ from collections.abc import Hashable
 from dataclasses import dataclass
 
 from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
-from swarmlink.errors import ParameterError
+from swarmlink.adapters.mavlink.messages import (
+    MAV_CMD_SIM_STEP,
+    XY_POSITION_IGNORED,
+    XY_VELOCITY_IGNORED,
+    AttitudeTarget,
+    PositionTarget,
+    touchdown_text,
+)
+from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.laws.geo import LocalFrame
 from swarmlink.parts.vehicle.autopilot import (
     SPEED_MAX_M_S,
-    AircraftState,
     AttitudeSetpoint,
-    Mode,
     PositionSetpoint,
     Setpoint,
     VelocitySetpoint,
     check_setpoint,
+)
+from swarmlink.parts.vehicle.reports import (
+    DEFAULT_INTERVALS_S,
+    MIN_INTERVAL_S,
+    ONE_SHOT_IDS,
+    Reports,
+    VehicleTelemetry,
 )
 
 log = logging.getLogger(__name__)
 
 Peer = Hashable
 
-# Lock-step command (first user command id of MAVLink's common set): param1 = sim time (s) to run
-# to. The SITL ACKs it (MAV_RESULT_ACCEPTED) once its simulation has reached that time.
-MAV_CMD_SIM_STEP = mavlink.MAV_CMD_USER_1
-
-DEFAULT_INTERVALS_S: dict[int, float] = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,  # MAVLink heartbeat rule: 1 Hz
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,  # issue 4: 10 Hz default
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
-}
-MIN_INTERVAL_S = 0.01  # fastest stream: one message per FDM tick at 100 Hz
-ONE_SHOT_IDS = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
-
-# Sensors we simulate perfectly (SYS_STATUS bitmasks, MAV_SYS_STATUS_SENSOR)
-_SENSORS = (
-    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-)
-_CAPABILITIES = (
-    mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-)
 _GLOBAL_FRAMES = {
     mavlink.MAV_FRAME_GLOBAL,
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -89,24 +68,6 @@ _GLOBAL_FRAMES = {
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
-}
-_POS_XY_IGNORE = (
-    mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
-)
-_VEL_XY_IGNORE = (
-    mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-)
-
-
-# HEARTBEAT.custom_mode in ArduPlane's numbering (ArduPlane mode.h), because ground stations name a
-# fixed wing's custom mode that way: GUIDED while a setpoint is in force, CIRCLE in failsafe,
-# MANUAL (disarmed) once landed.
-CUSTOM_MODE = {
-    Mode.FAILSAFE: 1,  # CIRCLE
-    Mode.VELOCITY: 15,  # GUIDED
-    Mode.ATTITUDE: 15,
-    Mode.POSITION: 15,
-    Mode.LANDED: 0,  # MANUAL
 }
 
 
@@ -123,19 +84,6 @@ PARAMS: dict[str, ParamSpec] = {
     "ORBIT_RADIUS_M": ParamSpec(30.0, 1.0, 10000.0, "orbit radius of position and failsafe modes"),
     "BANK_MAX_DEG": ParamSpec(45.0, 5.0, 60.0, "bank limit"),
 }
-
-
-@dataclass(frozen=True)
-class VehicleTelemetry:
-    """One instant of the flight, as the MAVLink face reports it."""
-
-    time_s: float  # simulation time since boot
-    lat_deg: float
-    lon_deg: float
-    alt_m: float  # above mean sea level
-    state: AircraftState  # local NED about home, attitude, rates, airspeed
-    mode: Mode
-    landed: bool
 
 
 @dataclass(frozen=True)
@@ -170,13 +118,6 @@ class SpeedChanged:
 Event = SetpointReceived | StepRequested | ParamChanged | SpeedChanged
 
 
-def quaternion_to_roll_pitch(w: float, x: float, y: float, z: float) -> tuple[float, float]:
-    """Roll and pitch (rad) of a unit quaternion, aerospace ZYX convention."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    return roll, pitch
-
-
 class VehicleEndpoint:
     """MAVLink 2 endpoint of one vehicle (system ``system_id``, component 1 = autopilot)."""
 
@@ -193,7 +134,7 @@ class VehicleEndpoint:
         self.component_id = component_id
         self.home = home  # lat_deg, lon_deg, alt_m AMSL (the ground under the release point)
         self.home_frame = LocalFrame(*home)
-        self.unix_epoch_s = unix_epoch_s  # SYSTEM_TIME = epoch + sim time (0 keeps fast mode pure)
+        self.reports = Reports(system_id, home, unix_epoch_s)
         self.max_peers = max_peers
         self.params = {name: spec.default for name, spec in PARAMS.items()}
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
@@ -203,10 +144,14 @@ class VehicleEndpoint:
         self._out: list[bytes] = []
         self._last: VehicleTelemetry | None = None
         self._now_s = 0.0
-        self.rx_rejected = 0
         self.setpoints_rejected = 0
         self.handler_errors = 0
         self._log_budget_s = -math.inf
+
+    @property
+    def rx_rejected(self) -> int:
+        """Datagram pieces that did not decode (SYS_STATUS.errors_comm)."""
+        return self.reports.rx_rejected
 
     # -- input ----------------------------------------------------------------------------------
 
@@ -228,7 +173,7 @@ class VehicleEndpoint:
         before = parser.rejected
         msgs = parser.feed(data)
         if parser.rejected != before:
-            self.rx_rejected += parser.rejected - before
+            self.reports.rx_rejected += parser.rejected - before
             self._warn(f"rejected input from {peer!r}: {parser.last_error} "
                        f"(total rejected {self.rx_rejected})")
         events: list[Event] = []
@@ -300,16 +245,16 @@ class VehicleEndpoint:
         return self._from_mask(msg.type_mask, (msg.x, msg.y), (msg.vx, msg.vy))
 
     def _global_int(self, msg: mavlink.MAVLink_message) -> Setpoint | str:
-        if msg.coordinate_frame not in _GLOBAL_FRAMES:
-            return f"coordinate_frame {msg.coordinate_frame} is not a global frame"
-        lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+        target = PositionTarget.from_mavlink(msg)
+        if target.frame not in _GLOBAL_FRAMES:
+            return f"coordinate_frame {target.frame} is not a global frame"
         ne: tuple[float, float] | None = None
-        if not msg.type_mask & _POS_XY_IGNORE:
-            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-                return f"lat/lon {lat}, {lon} out of range"
-            e, n, _ = self.home_frame.to_local(lat, lon, self.home[2])
+        if target.uses_position:
+            if not target.in_range:
+                return f"lat/lon {target.lat_deg}, {target.lon_deg} out of range"
+            e, n, _ = self.home_frame.to_local(target.lat_deg, target.lon_deg, self.home[2])
             ne = (float(n), float(e))
-        return self._from_mask(msg.type_mask, ne, (msg.vx, msg.vy))
+        return self._from_mask(target.type_mask, ne, (target.v_north_m_s, target.v_east_m_s))
 
     @staticmethod
     def _from_mask(
@@ -317,23 +262,18 @@ class VehicleEndpoint:
         ne: tuple[float, float] | None,
         v_ne: tuple[float, float],
     ) -> Setpoint | str:
-        if not type_mask & _POS_XY_IGNORE and ne is not None:
+        if not type_mask & XY_POSITION_IGNORED and ne is not None:
             return PositionSetpoint(float(ne[0]), float(ne[1]))
-        if not type_mask & _VEL_XY_IGNORE:
+        if not type_mask & XY_VELOCITY_IGNORED:
             return VelocitySetpoint(float(v_ne[0]), float(v_ne[1]))
         return f"type_mask 0x{type_mask:04x} uses neither x/y position nor vx/vy velocity"
 
     @staticmethod
     def _attitude(msg: mavlink.MAVLink_message) -> Setpoint | str:
-        if msg.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
-            return "type_mask ignores the attitude (body rates alone are not supported)"
-        q = [float(v) for v in msg.q]
-        if not all(math.isfinite(v) for v in q):
-            return f"non-finite quaternion {q}"
-        norm = math.sqrt(sum(v * v for v in q))
-        if not 0.9 <= norm <= 1.1:
-            return f"quaternion norm {norm:.3f} is not 1"
-        roll, pitch = quaternion_to_roll_pitch(*(v / norm for v in q))
+        try:
+            roll, pitch = AttitudeTarget.from_mavlink(msg).roll_pitch()
+        except ProtocolError as err:
+            return str(err)
         return AttitudeSetpoint(roll, pitch)
 
     # -- commands -------------------------------------------------------------------------------
@@ -417,7 +357,7 @@ class VehicleEndpoint:
             return mavlink.MAV_RESULT_DENIED
         if self._last is None:
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        self._send(self._build(msg_id, self._last))
+        self._send(self.reports.build(msg_id, self._last))
         return mavlink.MAV_RESULT_ACCEPTED
 
     # -- parameters -----------------------------------------------------------------------------
@@ -476,7 +416,7 @@ class VehicleEndpoint:
         for msg_id, interval in self.intervals_s.items():
             if interval <= 0.0 or self._due_s[msg_id] > t + 1e-9:
                 continue
-            self._send(self._build(msg_id, telemetry))
+            self._send(self.reports.build(msg_id, telemetry))
             due = self._due_s[msg_id] + interval
             self._due_s[msg_id] = due if due > t else t + interval
 
@@ -488,85 +428,9 @@ class VehicleEndpoint:
     def touchdown(self, telemetry: VehicleTelemetry) -> None:
         """Report ground contact now: STATUSTEXT with the point, then the landed state."""
         self._last = telemetry
-        self.statustext(
-            f"touchdown {telemetry.lat_deg:.7f},{telemetry.lon_deg:.7f} {telemetry.alt_m:.1f}m"
-        )
-        self._send(self._build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, telemetry))
-        self._send(self._build(mavlink.MAVLINK_MSG_ID_HEARTBEAT, telemetry))
-
-    def _build(self, msg_id: int, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
-        s = tm.state
-        boot_ms = int(tm.time_s * 1000.0) & 0xFFFFFFFF
-        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            return self._heartbeat(tm)
-        if msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            return mavlink.MAVLink_global_position_int_message(
-                boot_ms,
-                round(tm.lat_deg * 1e7),
-                round(tm.lon_deg * 1e7),
-                round(tm.alt_m * 1000.0),
-                round((tm.alt_m - self.home[2]) * 1000.0),
-                _i16(s.v_north_m_s * 100.0),
-                _i16(s.v_east_m_s * 100.0),
-                _i16(s.v_down_m_s * 100.0),
-                round(math.degrees(s.yaw_rad) * 100.0) % 36000,
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            return mavlink.MAVLink_attitude_message(
-                boot_ms, s.roll_rad, s.pitch_rad, s.yaw_rad,
-                s.roll_rate_rad_s, s.pitch_rate_rad_s, s.yaw_rate_rad_s,
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            return mavlink.MAVLink_sys_status_message(
-                _SENSORS, _SENSORS, _SENSORS, 0, 0xFFFF, -1, -1, 0,
-                min(self.rx_rejected, 0xFFFF), 0, 0, 0, 0,
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            landed = (
-                mavlink.MAV_LANDED_STATE_ON_GROUND if tm.landed
-                else mavlink.MAV_LANDED_STATE_IN_AIR
-            )
-            return mavlink.MAVLink_extended_sys_state_message(
-                mavlink.MAV_VTOL_STATE_UNDEFINED, landed
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME:
-            return mavlink.MAVLink_system_time_message(
-                round((self.unix_epoch_s + tm.time_s) * 1e6), boot_ms
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-            lat, lon, alt = self.home
-            return mavlink.MAVLink_home_position_message(
-                round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
-                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(tm.time_s * 1e6),
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return mavlink.MAVLink_autopilot_version_message(
-                _CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.system_id
-            )
-        raise ParameterError(f"no builder for message id {msg_id}")
-
-    def _heartbeat(self, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if tm.landed:
-            status = mavlink.MAV_STATE_STANDBY
-        else:
-            base |= (
-                mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-                | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-                | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-            )
-            status = (
-                mavlink.MAV_STATE_CRITICAL if tm.mode is Mode.FAILSAFE
-                else mavlink.MAV_STATE_ACTIVE
-            )
-        return mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, base, CUSTOM_MODE[tm.mode],
-            status, 3,
-        )
-
-
-def _i16(x: float) -> int:
-    return max(-32768, min(32767, round(x)))
+        self.statustext(touchdown_text(telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m))
+        self._send(self.reports.build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, telemetry))
+        self._send(self.reports.build(mavlink.MAVLINK_MSG_ID_HEARTBEAT, telemetry))
 
 
 def _param_name(raw: bytes | str) -> str:

@@ -1,6 +1,7 @@
 """JSBSim glider wrapper: reads JSBSim properties, calls the pure autopilot, writes surfaces back.
 
-The simulation advances in integer ticks of ``1/fdm_rate_hz`` (DESIGN "Time": exact divisors), the
+The simulation advances in integer ticks of ``1/fdm_rate_hz`` (exact divisors, so every rate of a
+run lands on the same instants: docs/architecture.md, "Time"), the
 autopilot runs every ``control_divisor`` ticks (50 Hz by default). After touchdown JSBSim is no
 longer integrated; sim time still advances so the vehicle keeps answering with a coherent
 ``time_boot_ms``.
@@ -10,15 +11,14 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 
 import jsbsim
-import numpy as np
 
 from swarmlink.errors import ParameterError
 from swarmlink.laws.geo import LocalFrame
+from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, MINISGS_ENVELOPE, InitialState
 from swarmlink.parts.vehicle.autopilot import AircraftState, Autopilot, Controls, Envelope
-from swarmlink.parts.vehicle.endpoint import VehicleTelemetry
+from swarmlink.parts.vehicle.reports import VehicleTelemetry
 
 FT_M = 0.3048  # international foot, m (exact)
 KT_M_S = 1852.0 / 3600.0  # knot, m/s (exact)
@@ -27,42 +27,6 @@ LBF_N = 4.4482216  # pound-force, N (NIST SP 811)
 RHO_SL_KG_M3 = 1.225  # ISA sea-level air density (ISO 2533)
 CL_MAX_ASSUMED = 1.2  # a typical clean-wing maximum lift coefficient, for models we have not measured
 TOUCHDOWN_AGL_M = 0.05  # CG this close to the terrain, or any contact with weight on it: landed
-
-DEFAULT_AIRCRAFT = "minisgs"  # JSBSim's 2.4 m, 5 kg model sailplane (see the README)
-
-# Envelope of minisgs, measured with this SITL (bench/sitl.py --envelope prints them):
-# stall from CL_max 1.26 (minisgs.xml lift table at α = 13°), W = 11.07 lbf, S = 42.23 ft²,
-# ρ = 1.225 kg/m³: V_s = sqrt(2W/(ρ S CL_max)) = 4.0 m/s; min = 1.3 V_s (usual stall margin);
-# cruise 7 m/s is the measured best glide (L/D 37); at 15 m/s the sink rate nears 2 m/s (L/D 8);
-# 20 m is the smallest orbit the guidance holds within ±20% at cruise.
-MINISGS_ENVELOPE = Envelope(
-    airspeed_stall_m_s=4.0,
-    airspeed_min_m_s=5.2,
-    airspeed_cruise_m_s=7.0,
-    airspeed_max_m_s=15.0,
-    orbit_radius_min_m=20.0,
-)
-
-#: minisgs sink rate by airspeed, measured with this SITL (README table): (airspeed m/s, sink m/s)
-MINISGS_SINK = (
-    (5.2, 0.25),
-    (6.0, 0.24),
-    (7.0, 0.19),
-    (8.0, 0.28),
-    (10.0, 0.54),
-    (12.0, 0.94),
-    (15.0, 1.83),
-)
-
-
-def sink_rate_m_s(aircraft: str, airspeed_m_s: float) -> float:
-    """Still-air sink rate at ``airspeed_m_s``: measured for minisgs; NaN for a model we have not
-    measured (no sink rate is better than minisgs' applied to another airframe)."""
-    if aircraft != DEFAULT_AIRCRAFT:
-        return math.nan
-    v, w = zip(*MINISGS_SINK, strict=True)
-    return float(np.interp(airspeed_m_s, v, w))
-
 
 def envelope_for(aircraft: str, fdm: jsbsim.FGFDMExec) -> Envelope:
     """minisgs' measured envelope; for other models, one estimated from the model's weight and wing
@@ -74,28 +38,6 @@ def envelope_for(aircraft: str, fdm: jsbsim.FGFDMExec) -> Envelope:
     area_m2 = fdm["metrics/Sw-sqft"] * FT_M**2
     v_s = math.sqrt(2.0 * weight_n / (RHO_SL_KG_M3 * area_m2 * CL_MAX_ASSUMED))
     return Envelope(v_s, 1.3 * v_s, 1.6 * v_s, 3.5 * v_s)
-
-
-@dataclass(frozen=True)
-class InitialState:
-    lat_deg: float
-    lon_deg: float
-    alt_m: float  # above mean sea level
-    heading_deg: float = 0.0
-    airspeed_m_s: float = 7.0
-    terrain_alt_m: float = 0.0  # terrain elevation above mean sea level (flat)
-
-    def __post_init__(self) -> None:
-        if not all(math.isfinite(v) for v in vars(self).values()):
-            raise ParameterError(f"initial state has a non-finite value: {self!r}")
-        if not -90.0 <= self.lat_deg <= 90.0 or not -180.0 <= self.lon_deg <= 180.0:
-            raise ParameterError(f"lat/lon out of range: {self.lat_deg}, {self.lon_deg}")
-        if self.alt_m <= self.terrain_alt_m:
-            raise ParameterError(
-                f"alt_m ({self.alt_m}) must be above the terrain ({self.terrain_alt_m} m)"
-            )
-        if self.airspeed_m_s <= 0.0:
-            raise ParameterError(f"airspeed_m_s must be > 0, got {self.airspeed_m_s}")
 
 
 def aircraft_path(aircraft: str, root_dir: str) -> str:

@@ -1,7 +1,7 @@
 """One SITL vehicle without sockets: glider + MAVLink endpoint + the clock it is given.
 
-The same object runs behind a UDP socket (:mod:`sitl.cli`) or in one process with no transport at
-all (``fast`` mode, :class:`swarmlink.swarm.FastSwarm`): feed it datagrams with
+:class:`~swarmlink.parts.vehicle.loop.VehicleLoop` puts it behind a transport (UDP in a
+``swarmlink-sitl`` process, an in-memory link in fast mode): feed it datagrams with
 :meth:`SitlNode.receive`, let it catch up with its clock with :meth:`SitlNode.advance`, and send
 what :meth:`SitlNode.data_to_send` returns to every address in :meth:`SitlNode.destinations`.
 """
@@ -13,9 +13,10 @@ import logging
 import math
 
 from swarmlink.adapters.mavlink.codec import mavlink
+from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
 from swarmlink.parts.clock import Clock, StepClock
+from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
 from swarmlink.parts.vehicle.endpoint import (
-    MAV_CMD_SIM_STEP,
     ParamChanged,
     Peer,
     SetpointReceived,
@@ -23,7 +24,7 @@ from swarmlink.parts.vehicle.endpoint import (
     StepRequested,
     VehicleEndpoint,
 )
-from swarmlink.parts.vehicle.fdm import DEFAULT_AIRCRAFT, Glider, InitialState
+from swarmlink.parts.vehicle.fdm import Glider
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,7 @@ class SitlNode:
                 self._apply_param(ev.name, ev.value)
             elif isinstance(ev, StepRequested):
                 if isinstance(self.clock, StepClock):
+                    ev = dataclasses.replace(ev, t_s=snap_to_tick(ev.t_s, self.glider.dt_s))
                     self.clock.advance_to(ev.t_s)
                     self._pending_steps.append(ev)
                 else:
@@ -113,6 +115,14 @@ class SitlNode:
             ap.orbit_radius_m = value
         elif name == "BANK_MAX_DEG":
             ap.envelope = dataclasses.replace(ap.envelope, bank_max_rad=math.radians(value))
+
+
+def snap_to_tick(t_s: float, dt_s: float) -> float:
+    """A lock-step target within a float32's resolution of a tick is that tick: SIM_STEP's
+    param1 is a float32 (24-bit mantissa), so "run to 0.7 s" arrives as 0.69999999 and would stop
+    one tick short, before the 0.7 s report."""
+    k = round(t_s / dt_s)
+    return k * dt_s if abs(t_s - k * dt_s) <= 2.0**-23 * max(abs(t_s), dt_s) else t_s
 
 
 def make_node(

@@ -1,0 +1,238 @@
+"""What swarmlink's processes tell each other besides MAVLink and CAN: writer and reader in one place.
+
+* the **ready line**: a child's first stdout line, ``PROGRAM key=value ...``, says it is up and
+  where to reach it (``swarmlink-sitl sysid=1 udp=127.0.0.1:5760``);
+* the **counters files** the hub and the radio host write when they stop (JSON);
+* the **track rows**: an agent's per-tick records (``agent-N.csv``) and the columns of a run's
+  ``tracks.csv``.
+
+A reader never trusts what it reads: a malformed line or file is a :class:`ProtocolError` or
+``None`` (a process killed before it wrote), never a half-read value.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from swarmlink.errors import ProtocolError
+
+
+# --- the ready line -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReadyLine:
+    """``PROGRAM key=value ...``: a process is up; the fields say where to reach it."""
+
+    program: str
+    fields: Mapping[str, str] = field(default_factory=dict)
+
+    def __str__(self) -> str:
+        return " ".join([self.program, *(f"{k}={v}" for k, v in self.fields.items())])
+
+    @classmethod
+    def parse(cls, text: str) -> ReadyLine:
+        words = text.split()
+        if not words or "=" in words[0]:
+            raise ProtocolError(f"ready line {text!r}: expected 'PROGRAM key=value ...'")
+        pairs = [w.partition("=") for w in words[1:]]
+        if any(not k or not sep or not v for k, sep, v in pairs):
+            raise ProtocolError(f"ready line {text!r}: every field after the program is key=value")
+        return cls(words[0], {k: v for k, _, v in pairs})
+
+    def __getitem__(self, key: str) -> str:
+        try:
+            return self.fields[key]
+        except KeyError:
+            raise ProtocolError(f"ready line '{self}': no field {key!r}") from None
+
+    def address(self, key: str = "udp") -> tuple[str, int]:
+        """A ``HOST:PORT`` field as (host, port)."""
+        host, _, port = self[key].rpartition(":")
+        if not host or not port.isdigit():
+            raise ProtocolError(f"ready line '{self}': {key}={self[key]!r} is not HOST:PORT")
+        return host, int(port)
+
+
+def announce(program: str, **fields: object) -> ReadyLine:
+    """Print this process's ready line on stdout, flushed: a parent waits for it."""
+    line = ReadyLine(program, {k: str(v) for k, v in fields.items()})
+    print(line, flush=True)
+    return line
+
+
+def _write_json(path: Path, data: dict) -> None:
+    """Write whole or not at all: a process stopped mid-write must not leave half a file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data))
+    os.replace(tmp, path)
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _matrix(value: object, shape: tuple[int, ...]) -> np.ndarray | None:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return arr if arr.shape == shape and np.all(np.isfinite(arr)) else None
+
+
+# --- the counters files ---------------------------------------------------------------------------
+def delivery_ratio(delivered: np.ndarray, dropped: np.ndarray) -> float:
+    """Datagrams relayed ÷ relayed + dropped over every link; NaN before any traffic."""
+    total = int(delivered.sum() + dropped.sum())
+    return float(delivered.sum() / total) if total else math.nan
+
+
+@dataclass(frozen=True)
+class HubCounters:
+    """The swarm network's per-link counts, source × destination."""
+
+    delivered: np.ndarray
+    dropped: np.ndarray
+    unknown_datagrams: int = 0  # not from one of the run's agents
+    bad_frames: int = 0  # CAN frames that did not decode
+
+    @property
+    def packet_delivery_ratio(self) -> float:
+        return delivery_ratio(self.delivered, self.dropped)
+
+    def write(self, path: Path) -> None:
+        _write_json(Path(path), {
+            "delivered": self.delivered.tolist(), "dropped": self.dropped.tolist(),
+            "unknown_datagrams": self.unknown_datagrams, "bad_frames": self.bad_frames,
+        })  # fmt: skip
+
+    @classmethod
+    def read(cls, path: Path, n_units: int) -> HubCounters | None:
+        """The counters of an ``n_units`` swarm, or None (missing, malformed, another N)."""
+        data = _read_json(Path(path))
+        if data is None:
+            return None
+        delivered = _matrix(data.get("delivered"), (n_units, n_units))
+        dropped = _matrix(data.get("dropped"), (n_units, n_units))
+        if delivered is None or dropped is None:
+            return None
+        return cls(delivered.astype(np.int64), dropped.astype(np.int64),
+                   int(data.get("unknown_datagrams", 0)), int(data.get("bad_frames", 0)))
+
+
+@dataclass(frozen=True)
+class RadioCounters:
+    """The radio host's packets and energy per radio, and the sim seconds they span."""
+
+    radio_tx: np.ndarray  # RADIO_TX frames sent per unit
+    energy_mJ: np.ndarray  # latest RADIO_STATUS energy per unit
+    sim_s: float
+
+    def write(self, path: Path) -> None:
+        _write_json(Path(path), {"radio_tx": self.radio_tx.tolist(),
+                                 "energy_mJ": self.energy_mJ.tolist(), "sim_s": self.sim_s})
+
+    @classmethod
+    def read(cls, path: Path, n_units: int) -> RadioCounters | None:
+        data = _read_json(Path(path))
+        if data is None:
+            return None
+        tx = _matrix(data.get("radio_tx"), (n_units,))
+        energy = _matrix(data.get("energy_mJ"), (n_units,))
+        sim_s = data.get("sim_s")
+        if tx is None or energy is None or not isinstance(sim_s, int | float):
+            return None
+        return cls(tx.astype(np.int64), energy, float(sim_s))
+
+
+# --- the track rows -------------------------------------------------------------------------------
+class SetpointKind(StrEnum):
+    """What an agent sent its vehicle on a tick."""
+
+    POSITION = "position"
+    VELOCITY = "velocity"
+    ATTITUDE = "attitude"
+    HOLD = "hold"  # own position stale: the last setpoint repeated, the reference stopped
+    NONE = "none"  # landed, or past the failsafe time: the autopilot flies its own failsafe
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """One controller tick of one unit (local metres, east + i·north)."""
+
+    t_s: float
+    z: complex  # the glider, as last reported
+    alt_m: float
+    v: complex
+    z_ref: complex
+    v_ref: complex
+    stage: int
+    setpoint: SetpointKind
+    peers_known: int
+
+
+#: ``agent-N.csv``: an agent's own rows, merged into the run's tracks.csv
+AGENT_TRACK_COLUMNS = (
+    "t_s", "x", "y", "alt_m", "vx", "vy", "ref_x", "ref_y", "ref_vx", "ref_vy", "stage",
+    "setpoint", "peers_known",
+)  # fmt: skip
+#: ``tracks.csv`` (and ``tracks.parquet``): every unit's ticks, sorted by time then unit
+TRACK_COLUMNS = (
+    "t", "unit", "lat", "lon", "alt", "x", "y", "vx", "vy", "stage", "setpoint", "ref_x", "ref_y",
+)  # fmt: skip
+
+
+class AgentTrackWriter:
+    """Writes an agent's :class:`TickRecord` rows as they come (a killed agent keeps its rows)."""
+
+    def __init__(self, path: Path):
+        self._fh: IO[str] = open(path, "w", newline="")
+        self._csv = csv.writer(self._fh)
+        self._csv.writerow(AGENT_TRACK_COLUMNS)
+
+    def write(self, r: TickRecord) -> None:
+        self._csv.writerow([
+            round(r.t_s, 3), r.z.real, r.z.imag, r.alt_m, r.v.real, r.v.imag, r.z_ref.real,
+            r.z_ref.imag, r.v_ref.real, r.v_ref.imag, int(r.stage), r.setpoint.value, r.peers_known,
+        ])  # fmt: skip
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def read_agent_track(path: Path) -> tuple[list[TickRecord], int]:
+    """The rows of an ``agent-N.csv`` and how many were unreadable (a row cut short when its
+    agent was killed); no file: no rows."""
+    rows: list[TickRecord] = []
+    bad = 0
+    try:
+        with open(path, newline="") as fh:
+            for row in csv.DictReader(fh):
+                try:
+                    rows.append(_tick_record(row))
+                except (KeyError, TypeError, ValueError):
+                    bad += 1
+    except OSError:
+        return [], 0
+    return rows, bad
+
+
+def _tick_record(row: dict[str, str]) -> TickRecord:
+    f = {k: float(row[k]) for k in AGENT_TRACK_COLUMNS if k != "setpoint"}
+    return TickRecord(
+        f["t_s"], complex(f["x"], f["y"]), f["alt_m"], complex(f["vx"], f["vy"]),
+        complex(f["ref_x"], f["ref_y"]), complex(f["ref_vx"], f["ref_vy"]), int(f["stage"]),
+        SetpointKind(row["setpoint"]), int(f["peers_known"]),
+    )  # fmt: skip

@@ -1,0 +1,73 @@
+"""One unit's controller configuration, checked once; built from a scenario or by hand."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from swarmlink.errors import ParameterError
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import Area, check_step
+from swarmlink.laws.geo import LocalFrame
+from swarmlink.scenario import ControllerSpec, Output, Scenario
+
+#: a late tick moves the reference by at most this many controller periods (docs/theory.md §17)
+MAX_CATCHUP = 5
+
+
+def guarded_areas(areas: list[Area], guard_m: float) -> tuple[Area, ...]:
+    """The areas the agents steer reference points into: each inset by ``guard_m``, so a glider
+    circling its reference lands inside the real area. The weights and the stage-1 circle stay the
+    real area's (docs/theory.md §5, §17)."""
+    return tuple(Area(a.contour.inset(guard_m), a.params, a.circle) for a in areas)
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    unit: int  # 0-based; MAVLink system id = unit + 1 (ArduPilot SITL's --instance rule)
+    frame: LocalFrame  # scenario origin; alt0_m is the ground elevation AMSL
+    areas: tuple[Area, ...]  # what the reference points are steered into (guarded)
+    assignment: tuple[int, ...]  # area index of every unit of the swarm
+    controller: ControllerSpec
+    airspeed_m_s: float  # asked of the vehicle when guided
+    obstacles: tuple[Contour, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = len(self.assignment)
+        if not 0 <= self.unit < n:
+            raise ParameterError(f"agent unit={self.unit!r}: expected 0..{n - 1}")
+        c = self.controller
+        if c.output not in tuple(Output):
+            raise ParameterError(f"agent output={c.output!r}: expected one of {', '.join(Output)}")
+        for key in ("rate_hz", "ref_speed_max_m_s", "peer_age_limit_s", "own_stale_s"):
+            if not getattr(c, key) > 0:
+                raise ParameterError(f"agent {key}={getattr(c, key)!r}: expected > 0")
+        if not self.airspeed_m_s > 0:
+            raise ParameterError(f"agent airspeed_m_s={self.airspeed_m_s!r}: expected > 0")
+        if not c.failsafe_s > c.own_stale_s:
+            raise ParameterError("agent failsafe_s must exceed own_stale_s")
+        for area in self.areas:  # a late tick integrates up to MAX_CATCHUP periods in one step
+            check_step(area.params, MAX_CATCHUP * self.dt_s)
+
+    @classmethod
+    def from_scenario(
+        cls, scn: Scenario, unit: int, areas: list[Area] | None = None
+    ) -> AgentConfig:
+        """Unit ``unit``'s agent; ``areas``: the scenario's formation areas, if already built."""
+        areas = scn.formation_areas() if areas is None else areas
+        return cls(
+            unit=unit,
+            frame=scn.origin,
+            areas=guarded_areas(areas, scn.controller.guard_m),
+            assignment=tuple(int(a) for a in scn.assignment()),
+            controller=scn.controller,
+            airspeed_m_s=scn.units.airspeed_m_s,
+            obstacles=tuple(scn.obstacle_contours()),
+        )
+
+    @property
+    def system_id(self) -> int:
+        return self.unit + 1
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.controller.rate_hz

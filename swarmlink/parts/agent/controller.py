@@ -1,0 +1,236 @@
+"""One unit's formation controller on typed positions: no bytes, no clock of its own.
+
+Fixed-wing reality (docs/theory.md §17): a glider cannot hover, so the thesis' point mass is the
+unit's *reference point*. Each step the controller evaluates the formation law at its reference
+point against the peers it knows, integrates ``m z̈ = u`` for the reference (semi-implicit Euler,
+speed capped at ``ref_speed_max_m_s`` so the glider can follow), and says what to send the vehicle:
+
+* ``position``: the reference point itself; the autopilot flies to it and circles it (any
+  autopilot that takes GUIDED targets), ours lands on it (the vehicle's final glide);
+* ``velocity``: the course to the reference point at the cruise airspeed; the glider overflies the
+  point and turns back, circling it;
+* ``attitude``: bank proportional to the course error to the reference point (±``BANK_MAX_DEG``)
+  at a fixed glide pitch; the agent closes the guidance loop itself.
+
+A peer counts with its reference point when its agent was heard within ``peer_age_limit_s``, else
+with its vehicle's position (a vehicle without an agent still repels), and not at all once below
+``LANDED_ALT_M``. Own position older than ``own_stale_s``: hold (the reference stops, the last
+setpoint is repeated); older than ``failsafe_s``: no more setpoints, so the autopilot falls back to
+its own failsafe.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmlink.adapters.contracts import SetpointKind, TickRecord
+from swarmlink.adapters.mavlink.messages import (
+    POSITION_AND_VELOCITY,
+    VELOCITY_ONLY,
+    AttitudeTarget,
+    GlobalPosition,
+    PositionTarget,
+)
+from swarmlink.laws.formation import Formation, Stage, integrate
+from swarmlink.parts.agent.config import MAX_CATCHUP, AgentConfig
+from swarmlink.scenario import Output
+
+GLIDE_PITCH_DEG = -4.0  # attitude mode: nominal glide pitch; the SITL clamps it for airspeed
+BANK_MAX_DEG = 30.0  # attitude mode: commanded bank limit
+BANK_PER_RAD = 40.0  # attitude mode: degrees of bank per radian of course error
+LANDED_ALT_M = 0.5  # a peer this close to the ground has landed: not a formation member any more
+
+
+@dataclass
+class Fix:
+    """A position report: where, how high above the ground, how fast, and when it was received."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # above the origin ground
+    v: complex  # ground velocity east + i·north, m/s
+    t_rx_s: float  # agent clock at reception
+    time_boot_ms: int
+
+    @classmethod
+    def of_position(cls, pos: GlobalPosition, now_s: float) -> Fix:
+        return cls(pos.lat_deg, pos.lon_deg, pos.relative_alt_m,
+                   complex(pos.v_east_m_s, pos.v_north_m_s), now_s, pos.time_boot_ms)
+
+    @classmethod
+    def of_reference(cls, target: PositionTarget, now_s: float) -> Fix:
+        return cls(target.lat_deg, target.lon_deg, target.alt_m,
+                   complex(target.v_east_m_s, target.v_north_m_s), now_s, target.time_boot_ms)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one controller step says: what to send the vehicle, and what it recorded."""
+
+    kind: SetpointKind
+    target: PositionTarget | AttitudeTarget | None  # None: hold or none
+    stage_changed: bool
+    own_z: complex
+    record: TickRecord
+
+
+class Controller:
+    """Feed it positions (:meth:`own_position`, :meth:`peer_position`, ...); :meth:`step` at the
+    controller rate once there is an own position."""
+
+    def __init__(self, cfg: AgentConfig):
+        self.cfg = cfg
+        ctl = cfg.controller
+        self.n_units = len(cfg.assignment)
+        self.form = Formation(
+            list(cfg.areas), np.asarray(cfg.assignment), cfg.obstacles, ctl.freeze_alt_m,
+            ctl.switch_quorum,
+        )  # fmt: skip
+        self.own: Fix | None = None
+        self.peers: dict[int, Fix] = {}  # unit -> its vehicle's last GLOBAL_POSITION_INT heard
+        self.peer_refs: dict[int, Fix] = {}  # unit -> its agent's last reference point heard
+        self.peer_stage: dict[int, int] = {}
+        self.z_ref: complex | None = None
+        self.v_ref = 0j
+        self.landed = False
+        self._last_step_s: float | None = None  # when the reference last moved
+
+    @property
+    def stage(self) -> int:
+        return int(self.form.stage[self.cfg.unit])
+
+    def own_position(self, pos: GlobalPosition, now_s: float) -> None:
+        self.own = Fix.of_position(pos, now_s)
+
+    def peer_position(self, unit: int, pos: GlobalPosition, now_s: float) -> None:
+        self.peers[unit] = Fix.of_position(pos, now_s)
+
+    def peer_reference(self, unit: int, target: PositionTarget, now_s: float) -> None:
+        self.peer_refs[unit] = Fix.of_reference(target, now_s)
+
+    def peer_said_stage(self, unit: int, stage: int) -> None:
+        self.peer_stage[unit] = max(stage, self.peer_stage.get(unit, Stage.COHESIVE))
+
+    def visible(self, now_s: float) -> dict[int, Fix]:
+        """Peers to reckon with now: each one's reference point if its agent was heard lately,
+        else its vehicle's position; never a landed one."""
+        limit = self.cfg.controller.peer_age_limit_s
+        out: dict[int, Fix] = {}
+        for j in sorted(set(self.peers) | set(self.peer_refs)):
+            for f in (self.peer_refs.get(j), self.peers.get(j)):
+                if f is not None and now_s - f.t_rx_s <= limit:
+                    if f.alt_m > LANDED_ALT_M:
+                        out[j] = f
+                    break
+        return out
+
+    def local(self, fixes: list[Fix]) -> np.ndarray:
+        """Local positions of several fixes in one call (the laws' complex metres)."""
+        lat = np.array([f.lat_deg for f in fixes])
+        lon = np.array([f.lon_deg for f in fixes])
+        return np.atleast_1d(self.cfg.frame.to_complex(lat, lon))
+
+    def step(self, now_s: float) -> Decision:
+        """One controller tick at ``now_s``; needs an own position."""
+        own = self.own
+        assert own is not None, "step before the first own position"
+        visible = self.visible(now_s)
+        zs = self.local([own, *visible.values()])
+        own_z = complex(zs[0])
+        if self.z_ref is None:
+            self.z_ref = own_z  # the reference starts where the unit is released
+        ctl = self.cfg.controller
+        age = now_s - own.t_rx_s
+        stage_before = self.stage
+        target: PositionTarget | AttitudeTarget | None = None
+        if self.landed or age > ctl.failsafe_s:
+            kind = SetpointKind.NONE  # landed, or the autopilot's own failsafe takes over
+        elif age > ctl.own_stale_s:
+            kind = SetpointKind.HOLD
+            self._last_step_s = None  # the reference stops; it does not catch up afterwards
+        else:
+            peer_z = {j: (zj, f.alt_m) for (j, f), zj in zip(visible.items(), zs[1:], strict=True)}
+            self._step_reference(peer_z, self.reference_dt(now_s))
+            kind = SetpointKind(ctl.output)
+            target = self._setpoint(own, own_z)
+        record = TickRecord(now_s, own_z, own.alt_m, own.v, self.z_ref, self.v_ref, self.stage,
+                            kind, len(visible))
+        return Decision(kind, target, self.stage != stage_before, own_z, record)
+
+    def reference_dt(self, now_s: float) -> float:
+        """The sim time this reference step covers: the controller period, or the time since the
+        last step when the process ran late (up to ``MAX_CATCHUP`` periods), so a loaded machine
+        slows the controller's wall rate, not its reference point's dynamics."""
+        dt = self.cfg.dt_s
+        last, self._last_step_s = self._last_step_s, now_s
+        if last is None or abs(now_s - last - dt) < 1e-6:
+            return dt
+        return min(max(now_s - last, 0.0), MAX_CATCHUP * dt)  # no floor: lateness is not time
+
+    def _step_reference(self, peer_z: dict[int, tuple[complex, float]], dt: float) -> None:
+        n, i = self.n_units, self.cfg.unit
+        assert self.own is not None and self.z_ref is not None
+        z = np.zeros(n, np.complex128)
+        alt = np.full(n, np.inf)
+        mask = np.zeros(n, bool)
+        for j, (zj, alt_j) in peer_z.items():
+            z[j], alt[j], mask[j] = zj, alt_j, True
+        z[i], alt[i] = self.z_ref, self.own.alt_m
+        v = np.zeros(n, np.complex128)
+        v[i] = self.v_ref
+        for j, st in self.peer_stage.items():  # what the others said of their stage
+            if self.form.stage[j] == Stage.COHESIVE:
+                self.form.stage[j] = st
+        u = self.form.control(
+            z, v, alt_m=alt, known=np.broadcast_to(z, (n, n)).copy(),
+            known_mask=np.broadcast_to(mask, (n, n)).copy(), rows=[i],
+        )[i]  # fmt: skip
+        m = self.cfg.areas[self.cfg.assignment[i]].params.m
+        _, vr = integrate(np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, dt)
+        v_new = complex(vr[0])
+        cap = self.cfg.controller.ref_speed_max_m_s
+        if abs(v_new) > cap:
+            v_new *= cap / abs(v_new)
+        self.v_ref = v_new
+        self.z_ref = self.z_ref + v_new * dt  # integrate's position step, at the capped speed
+
+    def _setpoint(self, own: Fix, own_z: complex) -> PositionTarget | AttitudeTarget:
+        assert self.z_ref is not None
+        to_ref = self.z_ref - own_z
+        output = self.cfg.controller.output
+        if output == Output.ATTITUDE:
+            course_err = _wrap(np.angle(to_ref) - np.angle(own.v)) if abs(own.v) > 0.5 else 0.0
+            # angles here are math angles (from east, counter-clockwise); a positive error means
+            # the reference is to the left, which is a negative (left) bank in NED
+            bank = -max(-BANK_MAX_DEG, min(BANK_MAX_DEG, BANK_PER_RAD * course_err))
+            return AttitudeTarget.from_euler(
+                math.radians(bank), math.radians(GLIDE_PITCH_DEG), own.time_boot_ms
+            )
+        lat, lon = self._geodetic(self.z_ref)
+        if output == Output.POSITION:
+            return PositionTarget(lat, lon, own.alt_m, time_boot_ms=own.time_boot_ms)
+        if abs(to_ref) > 1e-6:
+            direction = to_ref / abs(to_ref)
+        else:
+            direction = own.v / abs(own.v) if abs(own.v) > 0 else 1 + 0j
+        vel = direction * self.cfg.airspeed_m_s  # east + i·north
+        return PositionTarget(lat, lon, own.alt_m, vel.imag, vel.real, type_mask=VELOCITY_ONLY,
+                              time_boot_ms=own.time_boot_ms)
+
+    def reference_target(self) -> PositionTarget:
+        """The reference point to tell the peers, ``alt_m`` = this unit's height above ground."""
+        assert self.own is not None and self.z_ref is not None
+        lat, lon = self._geodetic(self.z_ref)
+        return PositionTarget(lat, lon, self.own.alt_m, self.v_ref.imag, self.v_ref.real,
+                              type_mask=POSITION_AND_VELOCITY, time_boot_ms=self.own.time_boot_ms)
+
+    def _geodetic(self, z: complex) -> tuple[float, float]:
+        lat, lon, _ = self.cfg.frame.to_geodetic(z.real, z.imag, 0.0)
+        return float(lat), float(lon)
+
+
+def _wrap(a: float) -> float:
+    return float((a + math.pi) % (2 * math.pi) - math.pi)

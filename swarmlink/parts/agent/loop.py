@@ -1,0 +1,98 @@
+"""An agent's I/O loop: its vehicle on one transport, the swarm hub on another, its radio's
+position on the CAN bus, ticking on its vehicle's time (both modes).
+
+The clock is a :class:`~swarmlink.parts.clock.FollowClock` of the vehicle's ``time_boot_ms``, run
+on by the base clock between reports (wall × speedup in a process, fast mode's step clock), so a
+silent vehicle ages and every agent of a run ticks on the sim time its vehicle flies on. A tick
+that comes late is followed by the next a period later, not at once. A dead bus does not stop the
+controller: the radio's position just stops going out.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import can
+
+from swarmlink.adapters.can.bus import TRANSPORT_ERRORS, shutdown
+from swarmlink.adapters.contracts import TickRecord
+from swarmlink.adapters.mavlink.transport import Address, Transport, wait_readable
+from swarmlink.parts.agent.node import Agent, TickOutput
+from swarmlink.parts.clock import FollowClock
+
+log = logging.getLogger(__name__)
+
+MAX_DRAIN = 256  # datagrams read per transport and poll: a flood cannot starve the controller
+HELLO_PERIOD_S = 1.0  # base-clock s between heartbeats to the vehicle, which streams to its peers
+NO_FIX_WAIT_S = 0.05  # real s between polls until the vehicle's first fix gives us a clock
+TICK_TOLERANCE_S = 1e-6  # a tick due within this is due now (the clock counts whole ms)
+
+
+class AgentLoop:
+    def __init__(
+        self,
+        agent: Agent,
+        vehicle: Transport,
+        vehicle_address: Address,
+        swarm: Transport,
+        hub_address: Address | None,
+        bus: can.BusABC | None,
+        clock: FollowClock,
+        record: Callable[[TickRecord], None] | None = None,
+        bus_name: str = "bus",
+    ):
+        self.agent, self.clock, self.record = agent, clock, record
+        self.vehicle, self.vehicle_address = vehicle, vehicle_address
+        self.swarm, self.hub_address = swarm, hub_address
+        self.bus, self.bus_name = bus, bus_name  # bus_name for messages
+        self._next_tick_s = 0.0
+        self._next_hello_s = -float("inf")  # base clock
+
+    def poll(self) -> float:
+        agent, clock = self.agent, self.clock
+        if clock.base.now_s() >= self._next_hello_s:
+            self.vehicle.send(agent.hello(), self.vehicle_address)
+            self._next_hello_s = clock.base.now_s() + HELLO_PERIOD_S
+        for data, _ in self.vehicle.drain(MAX_DRAIN):
+            agent.on_vehicle(data, clock.now_s())
+            if agent.own is not None:
+                clock.heard(agent.own.time_boot_ms / 1000.0)
+        for data, _ in self.swarm.drain(MAX_DRAIN):
+            agent.on_swarm(data, clock.now_s())
+        if agent.own is None:  # no fix, no clock to tick on: block on the sockets, do not spin
+            return NO_FIX_WAIT_S
+        now = clock.now_s()
+        if now + TICK_TOLERANCE_S >= self._next_tick_s:
+            self._next_tick_s += agent.cfg.dt_s
+            if self._next_tick_s <= now + TICK_TOLERANCE_S:
+                self._next_tick_s = now + agent.cfg.dt_s
+            self._send(agent.tick(now))
+        return clock.real_s_until(self._next_tick_s)
+
+    def _send(self, out: TickOutput) -> None:
+        for data in out.to_vehicle:
+            self.vehicle.send(data, self.vehicle_address)
+        if self.hub_address is not None:
+            for data in out.to_swarm:
+                self.swarm.send(data, self.hub_address)
+        if self.bus is not None:
+            try:
+                for m in out.to_can:
+                    self.bus.send(m)
+            except TRANSPORT_ERRORS as err:  # a dead bus must not stop the controller
+                log.error("%s lost (%s: %s); no more radio positions", self.bus_name,
+                          type(err).__name__, err)
+                shutdown(self.bus)
+                self.bus = None
+        if self.record is not None and out.record is not None:
+            self.record(out.record)
+
+    def wait(self, timeout_s: float) -> None:
+        wait_readable([self.vehicle, self.swarm], timeout_s)
+
+    def close(self) -> None:
+        if self.bus is not None:
+            shutdown(self.bus)
+        self.vehicle.close()
+        self.swarm.close()

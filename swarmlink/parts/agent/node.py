@@ -1,0 +1,107 @@
+"""One unit's agent, sans-I/O: its MAVLink endpoint and its formation controller wired together.
+
+Feed it bytes with :meth:`Agent.on_vehicle` / :meth:`Agent.on_swarm`, call :meth:`Agent.tick` at
+``rate_hz`` of its clock, send what comes back; :class:`~swarmlink.parts.agent.loop.AgentLoop`
+does that over real or in-memory transports. Peers are known only through the swarm network; the
+stage rule with unheard peers is :meth:`swarmlink.laws.formation.Formation.update_stage`'s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import can
+
+from swarmlink.adapters.can import clamp, encode
+from swarmlink.adapters.contracts import SetpointKind, TickRecord
+from swarmlink.parts.agent.config import AgentConfig
+from swarmlink.parts.agent.controller import Controller, Fix
+from swarmlink.parts.agent.endpoint import (
+    AgentEndpoint,
+    OwnLanded,
+    OwnPosition,
+    PeerPosition,
+    PeerReference,
+    PeerStage,
+)
+
+RADIO_POSITION_PERIOD_S = 1.0  # the unit's position to the RF medium, as its radio's
+
+
+@dataclass
+class TickOutput:
+    to_vehicle: list[bytes] = field(default_factory=list)
+    to_swarm: list[bytes] = field(default_factory=list)
+    to_can: list[can.Message] = field(default_factory=list)
+    record: TickRecord | None = None
+
+
+class Agent:
+    def __init__(self, cfg: AgentConfig):
+        self.cfg = cfg
+        self.endpoint = AgentEndpoint(cfg.system_id, len(cfg.assignment), cfg.airspeed_m_s)
+        self.controller = Controller(cfg)
+        self._next_radio_s = 0.0
+
+    @property
+    def own(self) -> Fix | None:
+        return self.controller.own
+
+    @property
+    def stage(self) -> int:
+        return self.controller.stage
+
+    def hello(self) -> bytes:
+        """A heartbeat for the vehicle: an autopilot streams to whoever talks to it."""
+        return self.endpoint.heartbeat(self.stage)
+
+    def on_vehicle(self, data: bytes, now_s: float) -> None:
+        """A datagram from the own vehicle."""
+        for ev in self.endpoint.from_vehicle(data, now_s):
+            if isinstance(ev, OwnPosition):
+                self.controller.own_position(ev.position, now_s)
+            elif isinstance(ev, OwnLanded):
+                # the vehicle's own word, not a height: a glider floats in ground effect below
+                # half a metre for seconds, and without setpoints it would fly off in failsafe
+                self.controller.landed = True
+
+    def on_swarm(self, data: bytes, now_s: float) -> None:
+        """A datagram from the swarm network: peers' positions, references and stages."""
+        c = self.controller
+        for ev in self.endpoint.from_swarm(data):
+            if isinstance(ev, PeerPosition):
+                c.peer_position(ev.unit, ev.position, now_s)
+            elif isinstance(ev, PeerReference):
+                c.peer_reference(ev.unit, ev.target, now_s)
+            elif isinstance(ev, PeerStage):
+                c.peer_said_stage(ev.unit, ev.stage)
+
+    def tick(self, now_s: float) -> TickOutput:
+        ep, c = self.endpoint, self.controller
+        out = TickOutput(to_swarm=ep.to_swarm(now_s, c.stage))
+        if c.own is None:
+            return out
+        out.to_vehicle += ep.commands(now_s)
+        d = c.step(now_s)
+        if d.stage_changed:
+            out.to_swarm.append(ep.heartbeat(c.stage))  # the switch spreads at once
+        if ep.reference_due(now_s):  # peers reckon with our reference point
+            out.to_swarm.append(ep.reference(c.reference_target()))
+        if now_s >= self._next_radio_s:
+            out.to_can.append(self._radio_position(d.own_z, c.own.alt_m, now_s))
+            self._next_radio_s = now_s + RADIO_POSITION_PERIOD_S
+        if d.target is not None:
+            out.to_vehicle.append(ep.setpoint(d.target))
+        elif d.kind == SetpointKind.HOLD and ep.last_setpoint is not None:
+            out.to_vehicle.append(ep.last_setpoint)
+        out.record = d.record
+        return out
+
+    def _radio_position(self, z: complex, alt_m: float, now_s: float) -> can.Message:
+        """RADIO_POSITION of this unit's radio (node id = system id) for the RF medium."""
+        return encode(
+            "RADIO_POSITION", self.cfg.system_id, now_s,
+            x_m=clamp("RADIO_POSITION", "x_m", round(z.real, 2)),
+            y_m=clamp("RADIO_POSITION", "y_m", round(z.imag, 2)),
+            z_m=clamp("RADIO_POSITION", "z_m", round(alt_m, 1)),
+        )  # fmt: skip

@@ -1,0 +1,89 @@
+"""A scenario's parts, built one way for both modes: the same configurations, objects in fast mode
+and the command lines of the same parts' processes in sitl mode.
+
+Per unit: a glider SITL (:mod:`swarmlink.parts.vehicle`), an agent
+(:mod:`swarmlink.parts.agent`) and a MicaZ radio; once per swarm the RF medium and the radios'
+host (:mod:`swarmlink.parts.radio.host`) and the swarm hub (:mod:`swarmlink.parts.hub`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarmlink.adapters.mavlink.transport import Address
+from swarmlink.parts.agent.config import AgentConfig
+from swarmlink.parts.agent.node import Agent
+from swarmlink.parts.clock import Clock
+from swarmlink.parts.vehicle.airframe import InitialState
+from swarmlink.parts.vehicle.node import SitlNode, make_node
+from swarmlink.run.children import python_module
+from swarmlink.scenario import Scenario
+from swarmlink.scenario.args import scenario_argv
+
+FDM_RATE_HZ = 100  # JSBSim steps per sim second: a whole multiple of every controller rate we run
+
+
+def release_states(scn: Scenario) -> list[InitialState]:
+    """Where each glider starts: the release pattern at the release altitude above the origin."""
+    z = scn.release_positions()
+    lat, lon, _ = scn.origin.to_geodetic(z.real, z.imag, np.zeros(z.size))
+    ground = scn.origin.alt0_m
+    return [
+        InitialState(float(lat[k]), float(lon[k]), ground + scn.units.alt_m, float(h),
+                     scn.units.airspeed_m_s, terrain_alt_m=ground)
+        for k, h in enumerate(scn.release_headings_deg())
+    ]
+
+
+def vehicles(scn: Scenario, clock: Clock, outs: tuple[Address, ...]) -> list[SitlNode]:
+    """Every unit's SITL vehicle on ``clock``, streaming to ``outs`` as well as to its peers."""
+    return [
+        make_node(st, clock, system_id=k + 1, aircraft=scn.units.aircraft,
+                  fdm_rate_hz=FDM_RATE_HZ, outs=outs)
+        for k, st in enumerate(release_states(scn))
+    ]
+
+
+def agents(scn: Scenario) -> list[Agent]:
+    areas = scn.formation_areas()  # once for every agent: building the weights takes a while
+    return [Agent(AgentConfig.from_scenario(scn, k, areas)) for k in range(scn.n_units)]
+
+
+# --- sitl mode: the same parts as processes ------------------------------------------------------
+def bus_argv() -> list[str]:
+    return python_module("swarmlink.parts.radio", "bus", "--port", 0)
+
+
+def hub_argv(scn: Scenario, bus: str, counters: str) -> list[str]:
+    return python_module("swarmlink.parts.hub", *scenario_argv(scn), "--bus", bus, "--port", 0,
+                         "--counters", counters)
+
+
+def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str) -> list[str]:
+    """``swarmlink-sitl`` for unit k, lock-stepped: it waits for the orchestrator's SIM_STEP
+    before it flies, so every unit is released at the same sim instant however long the
+    processes took to start."""
+    flags = {
+        "--instance": k, "--port": 0, "--out": out, "--lat": st.lat_deg, "--lon": st.lon_deg,
+        "--alt-m": st.alt_m, "--terrain-alt-m": st.terrain_alt_m, "--heading-deg": st.heading_deg,
+        "--airspeed-m-s": st.airspeed_m_s, "--aircraft": aircraft,
+        "--fdm-rate-hz": FDM_RATE_HZ,
+    }  # fmt: skip
+    return python_module("swarmlink.parts.vehicle", "--lockstep",
+                         *(x for kv in flags.items() for x in kv))
+
+
+def agent_argv(
+    scn: Scenario, k: int, vehicle_port: int, hub_port: int, bus: str, tracks: str
+) -> list[str]:
+    return python_module(
+        "swarmlink.parts.agent", *scenario_argv(scn), "--unit", k,
+        "--vehicle", f"127.0.0.1:{vehicle_port}", "--hub", f"127.0.0.1:{hub_port}", "--bus", bus,
+        "--tracks", tracks,
+    )  # fmt: skip
+
+
+def radiohost_argv(scn: Scenario, bus: str, can_log: str | None, counters: str) -> list[str]:
+    log_args = ["--can-log", can_log] if can_log is not None else []
+    return python_module("swarmlink.parts.radio.host", *scenario_argv(scn), "--bus", bus,
+                         *log_args, "--counters", counters)

@@ -1,0 +1,129 @@
+"""fast mode: every part's I/O loop in this process, polled in a fixed order on one step clock.
+
+The loops are the ones sitl mode's processes serve (:class:`VehicleLoop`, :class:`AgentLoop`,
+:class:`HubLoop`, :class:`RadioLoop`, and the recorder's :class:`StreamRecorder`); here their
+transports are in-memory links (:class:`MemoryHub` for MAVLink datagrams, a
+:class:`MemoryCanNetwork` for the radio layer) and their clocks one :class:`StepClock`. Each step
+of one controller period: the vehicles fly to the new time, the recorder reads their streams, the
+agents tick, the radios tick, the hub relays. One thread, a fixed order: a seed fixes the outcome,
+byte for byte.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from swarmlink.adapters.can.bus import MemoryCanNetwork
+from swarmlink.adapters.mavlink.transport import Address, MemoryHub
+from swarmlink.parts.agent.loop import AgentLoop
+from swarmlink.parts.clock import FollowClock, StepClock
+from swarmlink.parts.hub.loop import RECEIVES as HUB_RECEIVES
+from swarmlink.parts.hub.loop import HubLoop
+from swarmlink.parts.hub.relay import HubConfig, SwarmHub
+from swarmlink.parts.radio import host
+from swarmlink.parts.radio.loop import RadioLoop
+from swarmlink.parts.vehicle.loop import VehicleLoop
+from swarmlink.run import build
+from swarmlink.run.outputs import Progress, write_outputs
+from swarmlink.run.recording import Recorder, StreamRecorder
+from swarmlink.run.scoring import lost_units, outcome
+from swarmlink.scenario import Scenario
+
+HUB: Address = "hub"
+RECORDER: Address = "recorder"
+
+
+def vehicle_address(k: int) -> Address:
+    return ("vehicle", k)
+
+
+class FastSwarm:
+    """Every part of the scenario in this process over in-memory links, lock-stepped."""
+
+    def __init__(self, scn: Scenario, recorder: Recorder):
+        self.scn, self.rec = scn, recorder
+        self.clock = StepClock()
+        net = MemoryHub(tap=self._tap)
+        wire = MemoryCanNetwork()
+        n = scn.n_units
+        nodes = build.vehicles(scn, self.clock, outs=(RECORDER,))
+        self.vehicles = [VehicleLoop(v, net.transport(vehicle_address(k))) for k, v in enumerate(nodes)]
+        self.recorder = StreamRecorder(recorder, net.transport(RECORDER),
+                                       {vehicle_address(k): k for k in range(n)}, self.clock)
+        self.agents = [
+            AgentLoop(agent, net.transport(("agent", k)), vehicle_address(k),
+                      net.transport(("agent-swarm", k)), HUB, wire.bus(receive=()),
+                      FollowClock(self.clock), recorder.track(k))
+            for k, agent in enumerate(build.agents(scn))
+        ]  # fmt: skip
+        self.radio = RadioLoop(host.swarm_router(scn), wire.bus(receive=host.RECEIVES), self.clock,
+                               host.TICK_S, record=recorder.can_log.on_frame)
+        self.hub = HubLoop(SwarmHub(HubConfig.from_scenario(scn)), net.transport(HUB),
+                           wire.bus(receive=HUB_RECEIVES), self.clock)
+        self.dead: set[int] = set()
+        for a in self.agents:  # t = 0: each agent's first heartbeat makes its vehicle stream to it
+            a.poll()
+
+    @property
+    def t_s(self) -> float:
+        return self.clock.now_s()
+
+    def _tap(self, data: bytes, src: Address, dst: Address) -> None:
+        """What the agents send their vehicles goes into the tlog too (one process sees it)."""
+        if isinstance(dst, tuple) and dst[0] == "vehicle":
+            self.rec.setpoint(data, self.clock.now_s())
+
+    def step(self) -> None:
+        self.clock.advance(1.0 / self.scn.controller.rate_hz)
+        for k, v in enumerate(self.vehicles):
+            if k not in self.dead:
+                v.poll()
+        self.recorder.poll()
+        for a in self.agents:
+            a.poll()
+        self.radio.poll()
+        self.hub.poll()
+
+    def kill(self, unit: int) -> None:
+        """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""
+        self.dead.add(unit)
+        self.vehicles[unit].close()
+
+    def run(self, progress: Callable[[float, int], None] | None = None) -> float:
+        limit = self.scn.time_limit_s
+        while self.t_s < limit - 1e-9:
+            self.step()
+            if progress is not None:
+                progress(self.t_s, self.rec.landed_count())
+            if self.rec.done(self.dead):
+                break
+        return self.t_s
+
+    def close(self) -> None:
+        for k, v in enumerate(self.vehicles):
+            if k not in self.dead:
+                v.close()
+        for loop in (*self.agents, self.radio, self.hub, self.recorder):
+            loop.close()
+
+
+def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    """Run ``scn`` in fast mode; Ctrl-C stops it where it is, scored and written as recorded."""
+    rec = Recorder(out_dir, scn)
+    swarm = FastSwarm(scn, rec)
+    bar = Progress(scn, progress)
+    interrupted = False
+    try:
+        duration = swarm.run(bar)
+    except KeyboardInterrupt:  # Ctrl-C: stop here; score and write what was recorded
+        interrupted, duration = True, swarm.t_s
+    finally:
+        bar.close()
+        swarm.close()
+        rec.close()
+    lost = lost_units(rec, swarm.dead)
+    result = outcome(scn, rec, swarm.hub.counters(), duration, lost, interrupted=interrupted)
+    write_outputs(scn, rec, result, out_dir)
+    return result

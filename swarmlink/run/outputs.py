@@ -1,0 +1,184 @@
+"""What a run leaves in its directory and on the screen: ``outcome.json``, ``tracks.csv`` (or
+``.parquet``), ``plot.png``, the one-screen summary and the progress bar (both modes).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+from swarmlink.adapters.contracts import TRACK_COLUMNS, TickRecord
+from swarmlink.laws.formation import Stage
+from swarmlink.reproduce.plots import draw_areas
+from swarmlink.run.recording import Recorder
+from swarmlink.run.scoring import KEEP_UP_RATIO
+from swarmlink.scenario import Scenario, TrackFormat
+
+OUTPUT_FILES = (
+    "outcome.json", "tracks.csv", "tracks.parquet", "plot.png", "flight.tlog", "can.blf",
+    "hub.json", "radio.json",
+)  # fmt: skip
+
+
+class Progress:
+    """The run's progress bar on stderr: sim seconds of the time limit, units landed."""
+
+    def __init__(self, scn: Scenario, enabled: bool):
+        self.n_units = scn.n_units
+        self.bar = tqdm(
+            total=round(scn.time_limit_s), unit="sim s", disable=not enabled, file=sys.stderr
+        )
+
+    def __call__(self, t_s: float, landed: int) -> None:
+        self.bar.n = min(round(t_s), self.bar.total)
+        self.bar.set_postfix_str(f"landed {landed}/{self.n_units}", refresh=False)
+        self.bar.update(0)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def write_outputs(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> None:
+    (out_dir / "outcome.json").write_text(json.dumps(result, indent=2, sort_keys=False) + "\n")
+    write_tracks(scn, rec, out_dir)
+    if scn.outputs.plot:
+        plot(scn, rec, result, out_dir)
+
+
+def write_tracks(scn: Scenario, rec: Recorder, out_dir: Path) -> Path:
+    """Every unit's ticks, sorted by time then unit (:data:`TRACK_COLUMNS`)."""
+    rows = sorted(rec.tracks, key=lambda kr: (round(kr[1].t_s, 6), kr[0]))
+    data = []
+    if rows:
+        z = np.array([r.z for _, r in rows])
+        lat, lon, _ = scn.origin.to_geodetic(z.real, z.imag, np.zeros(z.size))
+        data = [
+            [round(r.t_s, 3), k + 1, round(float(lat[n]), 7), round(float(lon[n]), 7),
+             round(r.alt_m, 2), round(r.z.real, 2), round(r.z.imag, 2), round(r.v.real, 2),
+             round(r.v.imag, 2), int(r.stage), str(r.setpoint), round(r.z_ref.real, 2),
+             round(r.z_ref.imag, 2)]
+            for n, (k, r) in enumerate(rows)
+        ]  # fmt: skip
+    if scn.outputs.tracks == TrackFormat.PARQUET:
+        import pandas as pd  # optional (swarmlink[parquet]): only parquet tracks need it
+
+        path = out_dir / "tracks.parquet"
+        pd.DataFrame(data, columns=list(TRACK_COLUMNS)).to_parquet(path)
+        return path
+    path = out_dir / "tracks.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRACK_COLUMNS)
+        w.writerows(data)
+    return path
+
+
+def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> Path:
+    """Area, stage-1 circle, glider paths, reference points, stage switch, touchdowns."""
+    fig = Figure(figsize=(8, 7), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    draw_areas(
+        ax, scn.contours(), scn.obstacle_contours(), [a.circle for a in scn.formation_areas()]
+    )
+    _draw_paths(ax, rec.tracks)
+    z0 = scn.release_positions()
+    ax.plot(z0.real, z0.imag, "x", color="tab:blue", ms=7, label="release")
+    _draw_touchdowns(ax, result["units"])
+    m = result["metrics"]
+    ax.set_title(
+        f"{scn.name}: {m['units_deployed']} deployed, inside {m['inside_fraction']:.0%}, "
+        f"hex ratio {m['hex_ratio']}, PDR {m['packet_delivery_ratio']}"
+    )
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    path = out_dir / "plot.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _draw_paths(ax: Axes, tracks: list[tuple[int, TickRecord]]) -> None:
+    by_unit: dict[int, list[TickRecord]] = {}
+    for k, r in tracks:
+        by_unit.setdefault(k, []).append(r)
+    for n, (_, recs) in enumerate(sorted(by_unit.items())):
+        first = n == 0
+        z = np.array([r.z for r in recs])
+        ax.plot(z.real, z.imag, lw=0.6, color="tab:blue", alpha=0.6,
+                label="glider paths" if first else None)
+        zr = np.array([r.z_ref for r in recs])
+        ax.plot(zr.real, zr.imag, lw=0.8, ls="--", color="tab:orange", alpha=0.8,
+                label="reference points" if first else None)
+        at = [r for r in recs if r.stage == Stage.FORMATION][:1]  # where it entered stage 2
+        if at:
+            ax.plot(at[0].z.real, at[0].z.imag, "o", color="tab:red", ms=4,
+                    label="stage switch" if first else None)
+
+
+def _draw_touchdowns(ax: Axes, units: list[dict[str, Any]]) -> None:
+    td = [(u["touchdown"]["x_m"], u["touchdown"]["y_m"], u["inside"]) for u in units
+          if u["touchdown"]]
+    if td:
+        x, y, ins = map(np.array, zip(*td, strict=True))
+        ax.plot(x[ins], y[ins], "o", color="black", ms=6, label="touchdown (inside)")
+        if (~ins).any():
+            ax.plot(x[~ins], y[~ins], "o", mfc="none", mec="tab:red", ms=8, mew=2,
+                    label="touchdown (outside)")
+    for k, u in enumerate(u for u in units if u["lost"]):
+        ax.plot(u["release"]["x_m"], u["release"]["y_m"], "+", color="tab:red", ms=12, mew=2,
+                label="lost unit (released here)" if k == 0 else None)
+
+
+def _files(out_dir: Path) -> list[str]:
+    """The run's outputs that are there (scenario ``outputs`` switch some off; sitl adds two)."""
+    return [name for name in OUTPUT_FILES if (out_dir / name).exists()]
+
+
+def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> str:
+    m = result["metrics"]
+    bound = m["release_altitude_bound_m"]
+    bound_text = f"{bound} m" if bound is not None else "none (README: release_altitude_bound_m)"
+    lines = [
+        f"swarmlink run: {scn.name} ({mode} mode, seed {scn.seed}) -> {out_dir}",
+        f"  units: {scn.n_units} released, {m['units_deployed']} deployed, {m['units_lost']} lost",
+        f"  inside fraction {m['inside_fraction']}, min separation {m['min_separation_m']} m "
+        f"(d_0 {scn.controller.d_0_m} m), hex ratio {m['hex_ratio']}, coverage {m['coverage_fraction']}",
+        f"  stage switch at t = {m['stage_switch_t_s']} s, {m['stage_switch_alt_m']} m up; release bound "
+        f"{bound_text} (released at {scn.units.alt_m} m)",
+        f"  radio: packet delivery {m['packet_delivery_ratio']} ({m['packets_delivered']} relayed, "
+        f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
+        f"  sim time {m['duration_s']} s; files: {' '.join(_files(out_dir))}",
+    ]
+    if result.get("interrupted_at_s") is not None:
+        lines.append(
+            f"  INTERRUPTED at t = {result['interrupted_at_s']} s (Ctrl-C): what was recorded is "
+            "written and scored; units still in the air count as lost"
+        )
+    lines += _sitl_lines(result.get("sitl"))
+    return "\n".join(lines)
+
+
+def _sitl_lines(sitl: dict[str, Any] | None) -> list[str]:
+    if not sitl:
+        return []
+    ratios = [sitl.get("agent_tick_ratio"), sitl.get("radio_tx_ratio")]
+    lines = [
+        f"  sitl: speedup {sitl['speedup']}, real-time factor {sitl['real_time_factor']}, "
+        f"agent ticks {ratios[0]}, radio packets {ratios[1]} of those due"
+    ]
+    if any(r is not None and r < KEEP_UP_RATIO for r in ratios):
+        lines.append(
+            f"  WARNING: this machine did not keep up at speedup {sitl['speedup']} (ratios below "
+            f"{KEEP_UP_RATIO}); the outcome is not comparable with fast mode's: lower --speedup"
+        )
+    return lines

@@ -1,0 +1,190 @@
+"""Scoring a run: ``outcome.json``'s units and metrics from what was recorded (both modes).
+
+Byte-identical for the same scenario and seed in fast mode: everything rounded, nothing timed.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib.metadata import PackageNotFoundError, version
+from typing import Any
+
+import numpy as np
+
+from swarmlink.adapters.contracts import HubCounters
+from swarmlink.laws import analysis, metrics
+from swarmlink.parts.radio.host import RADIO_PERIOD_S
+from swarmlink.parts.vehicle.airframe import sink_rate_m_s
+from swarmlink.run.recording import Recorder
+from swarmlink.scenario import Scenario
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("swarmlink", "jsbsim", "pymavlink", "python-can", "cantools", "numpy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def _r(x: float, nd: int = 6) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(float(x), nd)
+
+
+def release_altitude_bound_m(scn: Scenario) -> float:
+    """The glider form of Prop 4.3.5 with the corrected t_m, per area; the largest.
+
+    t_m uses the reference-point dynamics (the thesis' point mass) from the release pattern; the
+    sink rate is the vehicle's at its airspeed (minisgs table, README), so h > w·t_m; NaN (null)
+    for an aircraft whose sink rate we have not measured.
+    """
+    sink = sink_rate_m_s(scn.units.aircraft, scn.units.airspeed_m_s)
+    if not math.isfinite(sink):
+        return math.nan
+    z0 = scn.release_positions()
+    assignment = scn.assignment()
+    worst = 0.0
+    for a, area in enumerate(scn.formation_areas()):
+        zz = z0[assignment == a]
+        if zz.size < 2 or not area.params.two_stage:
+            continue
+        try:
+            b = analysis.convergence_from_release(zz, area)
+        except ValueError:
+            return math.nan  # the X-swarm hypothesis fails for this release: no bound
+        centre, r = area.circle
+        t_m = max(
+            b.corrected_s, float(np.max(np.abs(zz - centre)) - r) / scn.controller.ref_speed_max_m_s
+        )
+        worst = max(worst, analysis.release_altitude_glider(t_m, sink))
+    return worst
+
+
+#: sitl mode kept up when at least this share of the controller ticks and radio packets due were made
+KEEP_UP_RATIO = 0.9
+
+
+def outcome(
+    scn: Scenario,
+    rec: Recorder,
+    hub: HubCounters | None,
+    duration_s: float,
+    lost: list[int],
+    interrupted: bool = False,
+) -> dict[str, Any]:
+    """The scored run. ``hub``: the swarm network's counters (None: its process died unrecorded,
+    so delivery is unknown). ``interrupted`` (Ctrl-C): the run stopped at ``duration_s`` as a time
+    limit would stop it, so units still in the air have no touchdown and count as lost; the
+    outcome says so with ``interrupted_at_s``."""
+    units, deployed = _units(scn, rec, lost)
+    m: dict[str, Any] = {"units_deployed": len(deployed), "units_lost": len(lost)}
+    inside = [u["inside"] for u in units if u["touchdown"] is not None]
+    m["inside_fraction"] = _r(float(np.mean(inside)) if inside else 0.0)
+    m.update(_spread(scn, deployed))
+    switch = _stage_switch(rec, scn)
+    m["stage_switch_t_s"], m["stage_switch_alt_m"] = _r(switch[0], 3), _r(switch[1], 3)
+    m["release_altitude_bound_m"] = _r(release_altitude_bound_m(scn), 3)
+    m["duration_s"] = _r(duration_s, 3)
+    if hub is None:
+        hub = HubCounters(np.zeros((scn.n_units,) * 2, np.int64), np.zeros((scn.n_units,) * 2, np.int64))
+    m["packet_delivery_ratio"] = _r(hub.packet_delivery_ratio)
+    m["packets_delivered"], m["packets_dropped"] = int(hub.delivered.sum()), int(hub.dropped.sum())
+    m["radio_energy_mJ"] = _r(float(rec.can_log.energy_mJ.sum()), 3)
+    result = {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
+    if interrupted:
+        result["interrupted_at_s"] = _r(duration_s, 3)
+    return result
+
+
+def _units(
+    scn: Scenario, rec: Recorder, lost: list[int]
+) -> tuple[list[dict[str, Any]], list[tuple[int, complex]]]:
+    """Per unit: its area, release, touchdown and whether it is inside; and (area, touchdown z)
+    of every unit deployed."""
+    frame, z0, assignment = scn.origin, scn.release_positions(), scn.assignment()
+    contours = scn.contours()
+    units, deployed = [], []
+    for k, w in enumerate(rec.watch):
+        rel_lat, rel_lon, _ = frame.to_geodetic(z0[k].real, z0[k].imag, 0.0)
+        entry: dict[str, Any] = {
+            "id": k + 1,
+            "area": scn.areas[int(assignment[k])].name,
+            "release": {
+                "lat_deg": _r(float(rel_lat), 7), "lon_deg": _r(float(rel_lon), 7),
+                "x_m": _r(z0[k].real, 3), "y_m": _r(z0[k].imag, 3), "alt_m": scn.units.alt_m,
+            },
+            "lost": k in lost,
+            "touchdown": None,
+            "inside": False,
+        }  # fmt: skip
+        if w.touchdown is not None and k not in lost:
+            lat, lon = w.touchdown
+            z = complex(frame.to_complex(np.array([lat]), np.array([lon]))[0])
+            entry["touchdown"] = {
+                "lat_deg": _r(lat, 7), "lon_deg": _r(lon, 7), "x_m": _r(z.real, 3),
+                "y_m": _r(z.imag, 3), "t_s": _r(w.touchdown_t_s, 3),
+            }  # fmt: skip
+            entry["inside"] = bool(contours[int(assignment[k])].winding_number([z])[0])
+            deployed.append((int(assignment[k]), z))
+        units.append(entry)
+    return units, deployed
+
+
+def _spread(scn: Scenario, deployed: list[tuple[int, complex]]) -> dict[str, Any]:
+    """Separation and uniformity of the touchdowns (hex ratio and coverage per area, averaged)."""
+    keys = ("min_separation_m", "nn_mean_m", "nn_cv", "hex_ratio", "coverage_fraction")
+    if len(deployed) < 2:
+        return dict.fromkeys(keys)
+    zd = np.array([z for _, z in deployed], complex)
+    area_of = np.array([a for a, _ in deployed])
+    nn_mean, nn_cv = metrics.nn_stats(zd)
+    ratios, cover = [], []
+    for a, c in enumerate(scn.contours()):
+        za = zd[area_of == a]
+        if za.size >= 2:
+            ratios.append(metrics.hex_ratio(c, za))
+            cover.append(metrics.coverage_fraction(c, za))
+    return {
+        "min_separation_m": _r(metrics.min_separation(zd), 3),
+        "nn_mean_m": _r(nn_mean, 3),
+        "nn_cv": _r(nn_cv),
+        "hex_ratio": _r(float(np.mean(ratios))) if ratios else None,
+        "coverage_fraction": _r(float(np.mean(cover))) if cover else None,
+    }
+
+
+def _stage_switch(rec: Recorder, scn: Scenario) -> tuple[float, float]:
+    """First time any unit's controller ran stage 2 (not the freeze), and the mean altitude then."""
+    first = [(r.t_s, k) for k, r in rec.tracks if r.stage == 2]
+    if not first:
+        return math.nan, math.nan
+    t = min(first)[0]
+    half_tick = 0.5 / scn.controller.rate_hz  # sitl-mode agents tick at their own instants
+    alts = [r.alt_m for _, r in rec.tracks if -1e-9 <= r.t_s - t < half_tick]
+    return t, float(np.mean(alts)) if alts else math.nan
+
+
+
+
+def lost_units(rec: Recorder, dead: set[int]) -> list[int]:
+    """Units without a touchdown, or whose vehicle died (a dead SITL's last report is no landing)."""
+    return sorted(k for k, w in enumerate(rec.watch) if w.touchdown is None or k in dead)
+
+
+def keeping_up(rec: Recorder, scn: Scenario, radio_s: float | None) -> dict[str, float | None]:
+    """Did this machine keep up with the speedup? ``agent_tick_ratio``: controller ticks made ÷
+    ticks due over each unit's flight (the worst unit); ``radio_tx_ratio``: radio packets sent in
+    the radio host's ``radio_s`` of sim time ÷ due (one per ``RADIO_PERIOD_S``, the worst unit;
+    None without the radio host's counters). Below ``KEEP_UP_RATIO`` the processes ran late and
+    the outcome no longer matches fast mode's: lower the speedup."""
+    dt = 1.0 / scn.controller.rate_hz
+    ticks: dict[int, list[float]] = {}
+    for k, r in rec.tracks:
+        ticks.setdefault(k, []).append(r.t_s)
+    agent = [len(t) / ((max(t) - min(t)) / dt + 1) for t in ticks.values() if len(t) > 1]
+    radio = None
+    if radio_s is not None and radio_s > 0:
+        radio = round(float((rec.can_log.radio_tx / max(radio_s / RADIO_PERIOD_S, 1.0)).min()), 3)
+    return {"agent_tick_ratio": round(min(agent), 3) if agent else None, "radio_tx_ratio": radio}

@@ -1,0 +1,170 @@
+"""sitl mode: every part of the scenario as a real process on 127.0.0.1, supervised.
+
+Started in order, each announcing itself with its ready line: the CAN bus server, the swarm hub,
+N ``swarmlink-sitl --lockstep`` (OS-chosen ports, streaming to this process with ``--out``), N
+``swarmlink-agent``, and last the radio host, so its clock (wall × speedup from its start) begins
+with the vehicles' sim time. This process steps every SITL to (wall since release) × speedup with
+MAVLink SIM_STEP at ``STEP_HZ``, so the whole swarm shares one sim time and a slow start delays
+nobody's release; it records the vehicles' MAVLink (tlog) through the same
+:class:`~swarmlink.run.recording.StreamRecorder` fast mode uses; the radio host writes the CAN log
+at the source. A child that dies is recorded and the run goes on; on exit (or Ctrl-C) every child
+is stopped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmlink.adapters.can.bus import remote_spec
+from swarmlink.adapters.contracts import HubCounters, RadioCounters, read_agent_track
+from swarmlink.adapters.mavlink.codec import Encoder
+from swarmlink.adapters.mavlink.messages import sim_step
+from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.parts.clock import WallClock
+from swarmlink.run import build
+from swarmlink.run.children import Supervisor
+from swarmlink.run.outputs import Progress, write_outputs
+from swarmlink.run.recording import Recorder, StreamRecorder
+from swarmlink.run.scoring import keeping_up, lost_units, outcome
+from swarmlink.scenario import Scenario
+
+STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
+LISTEN_S = 0.01  # longest wait (real s) for the vehicles' streams between steps
+GCS_IDS = (255, 190)  # the orchestrator speaks as a ground station (MAVProxy's ids)
+STALE_OUTPUTS = ("hub.json", "radio.json")  # a child killed before writing must not leave these
+
+
+@dataclass
+class Flight:
+    """The orchestrator's side of a flight: lock-step, recording, deaths and fault injection."""
+
+    scn: Scenario
+    sup: Supervisor
+    rec: Recorder
+    listener: UdpTransport
+    sitl_port: dict[int, int]  # unit -> its SITL's UDP port
+    kill_at: dict[int, float] = field(default_factory=dict)  # unit -> sim s to kill its SITL
+    dead: set[int] = field(default_factory=set)
+    t_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.clock = WallClock(self.scn.speedup)  # starts now: the release
+        self.stream = StreamRecorder(
+            self.rec, self.listener, {("127.0.0.1", p): k for k, p in self.sitl_port.items()},
+            self.clock, stamp=time.time,
+        )  # fmt: skip
+        self._enc = Encoder(*GCS_IDS)
+        self._next_step = 0.0
+
+    def fly(self, progress: Progress) -> float:
+        """Until every unit has landed or is lost, or the time limit; returns the sim time."""
+        while True:
+            self.t_s = self.clock.now_s()
+            if time.monotonic() >= self._next_step:
+                self._step(self.t_s)
+                self._next_step = time.monotonic() + 1.0 / STEP_HZ
+            self.listener.wait(LISTEN_S)
+            self.stream.poll()
+            self._faults()
+            progress(self.t_s, self.rec.landed_count())
+            if self.rec.done(self.dead) or self.t_s >= self.scn.time_limit_s:
+                return self.t_s
+
+    def _step(self, t_s: float) -> None:
+        for k, port in self.sitl_port.items():
+            if k not in self.dead:
+                self.listener.send(self._enc.pack(sim_step(t_s, k + 1)), ("127.0.0.1", port))
+
+    def _faults(self) -> None:
+        for unit, t_kill in list(self.kill_at.items()):
+            if self.t_s >= t_kill:
+                self.sup.child(f"sitl-{unit + 1}").proc.kill()
+                self.sup.record(self.t_s, f"sitl-{unit + 1}", "killed")
+                del self.kill_at[unit]
+        for c in self.sup.check(self.t_s):
+            if c.name.startswith("sitl-"):
+                self.dead.add(int(c.name.split("-")[1]) - 1)
+
+
+def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport) -> dict[int, int]:
+    """Every child, in order; returns each unit's SITL port."""
+    spec = remote_spec(int(sup.start("canbus", build.bus_argv()).ready["port"]))
+    hub = sup.start("hub", build.hub_argv(scn, spec, str(out_dir / "hub.json")))
+    hub_port = hub.ready.address("udp")[1]
+    out = f"udp:127.0.0.1:{listener.local_address[1]}"
+    sitl_port = {}
+    for k, st in enumerate(build.release_states(scn)):
+        c = sup.start(f"sitl-{k + 1}", build.vehicle_argv(k, st, out, scn.units.aircraft))
+        sitl_port[k] = c.ready.address("udp")[1]
+    for k, port in sitl_port.items():
+        tracks = str(out_dir / f"agent-{k + 1}.csv")
+        sup.start(f"agent-{k + 1}", build.agent_argv(scn, k, port, hub_port, spec, tracks))
+    can_log = str(out_dir / "can.blf") if scn.outputs.can_log else None
+    sup.start("radiohost", build.radiohost_argv(scn, spec, can_log, str(out_dir / "radio.json")))
+    return sitl_port
+
+
+def run_sitl(
+    scn: Scenario,
+    out_dir: Path,
+    progress: bool = True,
+    kill_sitl_at: dict[int, float] | None = None,
+) -> dict[str, Any]:
+    """Run ``scn`` as real processes. ``kill_sitl_at`` {unit: sim s} kills those SITLs mid-run
+    (fault injection for tests and drills). Ctrl-C during start-up re-raises (nothing flew);
+    during the flight it stops the children, then scores and writes what was recorded."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "logs").mkdir(exist_ok=True)
+    for stale in STALE_OUTPUTS:
+        (out_dir / stale).unlink(missing_ok=True)
+    sup = Supervisor(out_dir / "logs")
+    rec = Recorder(out_dir, scn, can_log=False)  # the radio host writes can.blf at the source
+    listener = UdpTransport()  # the SITLs' streams (--out), and where our SIM_STEPs come from
+    bar = Progress(scn, progress)
+    flight: Flight | None = None
+    interrupted = False
+    try:
+        ports = _start(scn, out_dir, sup, listener)
+        flight = Flight(scn, sup, rec, listener, ports, dict(kill_sitl_at or {}))
+        flight.fly(bar)
+    except KeyboardInterrupt:
+        if flight is None:
+            raise  # during start-up: nothing flew yet
+        interrupted = True
+    finally:
+        bar.close()
+        sup.stop_all()
+        listener.close()
+        rec.close()
+    assert flight is not None  # any failure before the flight has raised
+    return _score(scn, out_dir, rec, sup, flight, interrupted)
+
+
+def _score(
+    scn: Scenario, out_dir: Path, rec: Recorder, sup: Supervisor, flight: Flight,
+    interrupted: bool,
+) -> dict[str, Any]:  # fmt: skip
+    """What the children left (tracks, counters), scored like fast mode, plus the sitl figures."""
+    for k in range(scn.n_units):
+        rows, bad = read_agent_track(out_dir / f"agent-{k + 1}.csv")
+        rec.tracks.extend((k, r) for r in rows)
+        if bad:
+            sup.record(flight.t_s, f"agent-{k + 1}", "unreadable track rows", count=bad)
+    radio = RadioCounters.read(out_dir / "radio.json", scn.n_units)
+    rec.can_log.fill(radio)  # energy and packets, before scoring
+    hub = HubCounters.read(out_dir / "hub.json", scn.n_units)
+    result = outcome(scn, rec, hub, flight.t_s, lost_units(rec, flight.dead), interrupted)
+    result["events"] = sup.events
+    rtf = [w.real_time_factor for w in rec.watch if np.isfinite(w.real_time_factor)]
+    result["sitl"] = {
+        "speedup": scn.speedup,
+        "real_time_factor": float(np.median(rtf)) if rtf else None,
+        **keeping_up(rec, scn, None if radio is None else radio.sim_s),
+    }
+    write_outputs(scn, rec, result, out_dir)
+    return result

@@ -1,0 +1,184 @@
+"""Reading a scenario file (TOML) into a :class:`~swarmlink.scenario.schema.Scenario`.
+
+Every table's defaults are here, one reader per table; the relations between keys are checked by
+:func:`~swarmlink.scenario.schema.cross_check` once the whole scenario is read.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from swarmlink.errors import ScenarioError
+from swarmlink.laws.geo import LocalFrame
+from swarmlink.scenario.schema import (
+    DEFAULT_SOURCE,
+    REF_SPEED_FRACTION,
+    REQUIRED_WEIGHTS,
+    WEIGHT_KEYS,
+    AreaSpec,
+    ControllerSpec,
+    Mode,
+    Output,
+    OutputsSpec,
+    RadioSpec,
+    ReleasePattern,
+    Scenario,
+    TrackFormat,
+    UnitsSpec,
+    cross_check,
+)
+from swarmlink.scenario.shapes import SHAPE_SOURCES, read_shape
+from swarmlink.scenario.values import Table, show
+
+_TOP_KEYS = ("scenario", "origin", "areas", "obstacles", "units", "controller", "radio", "outputs")
+_SCENARIO_KEYS = ("name", "seed", "mode", "speedup", "time_limit_s")
+_PLACEMENT_KEYS = ("center_m", "rotation_deg")
+_OBSTACLE_KEYS = SHAPE_SOURCES + _PLACEMENT_KEYS
+_AREA_KEYS = ("name", "units", *SHAPE_SOURCES, *_PLACEMENT_KEYS, "weights")
+_UNITS_KEYS = (
+    "release", "release_center_m", "release_spacing_m", "release_heading_deg", "alt_m",
+    "aircraft", "airspeed_m_s",
+)  # fmt: skip
+_CONTROLLER_KEYS = (
+    "output", "rate_hz", "mass_kg", "ref_speed_max_m_s", "d_0_m", "d_c_m", "peer_age_limit_s",
+    "own_stale_s", "failsafe_s", "freeze_alt_m", "switch_quorum", "guard_m",
+)  # fmt: skip
+_RADIO_KEYS = ("law", "R_t_dbm", "packet_loss", "range_m", "medium")
+_OUTPUTS_KEYS = ("tracks", "tlog", "can_log", "plot")
+
+
+def load(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; relative shape paths are relative to its folder."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read scenario file ({err.strerror or err})") from err
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from err
+    return loads(text, source=str(path), base_dir=p.resolve().parent)
+
+
+def default() -> Scenario:
+    """The embedded default: 12 gliders released in a line into an Appendix-I area."""
+    text = resources.files("swarmlink").joinpath("data/default_scenario.toml").read_text("utf-8")
+    return loads(text, source=DEFAULT_SOURCE)
+
+
+def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Scenario:
+    """Validate TOML text; ``base_dir`` (default: the working directory) resolves shape paths."""
+    base = Path.cwd() if base_dir is None else Path(base_dir)
+    top = Table(source, "", _toml(text, source), _TOP_KEYS)
+    scn = top.table("scenario", _SCENARIO_KEYS, required=False)
+    origin = top.table("origin", ("lat_deg", "lon_deg", "alt_m"))
+    areas = top.array_of_tables("areas", _AREA_KEYS, required=True)
+    obstacles = top.array_of_tables("obstacles", _OBSTACLE_KEYS, required=False)
+    units = _units(top.table("units", _UNITS_KEYS, required=False))
+    scenario = Scenario(
+        name=scn.string("name", "default"),
+        seed=scn.integer("seed", 1, ge=0),
+        mode=Mode(scn.string("mode", Mode.FAST, choices=tuple(Mode))),
+        speedup=scn.number("speedup", 3.0, gt=0),
+        time_limit_s=scn.number("time_limit_s", 900.0, gt=0),
+        origin=LocalFrame(
+            origin.number("lat_deg", ge=-90, le=90),
+            origin.number("lon_deg", ge=-180, le=180),
+            origin.number("alt_m", 0.0),
+        ),
+        areas=tuple(_area(t, i, base) for i, t in enumerate(areas)),
+        obstacles=tuple(read_shape(t, base) for t in obstacles),
+        units=units,
+        controller=_controller(top.table("controller", _CONTROLLER_KEYS, required=False), units),
+        radio=_radio(top.table("radio", _RADIO_KEYS, required=False)),
+        outputs=_outputs(top.table("outputs", _OUTPUTS_KEYS, required=False)),
+        source=source,
+    )
+    cross_check(scenario)
+    return scenario
+
+
+def _toml(text: str, source: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        msg = str(err)
+        m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", msg)
+        if m:
+            msg = f"line {m[1]}, column {m[2]}: invalid TOML: {msg[: m.start()]}"
+        else:
+            msg = f"invalid TOML: {msg}"
+        raise ScenarioError(f"{source}: {msg}") from err
+
+
+def _units(t: Table) -> UnitsSpec:
+    return UnitsSpec(
+        release=ReleasePattern(t.string("release", "line", choices=tuple(ReleasePattern))),
+        release_center_m=t.pair("release_center_m", (-800.0, 0.0)),
+        release_spacing_m=t.number("release_spacing_m", 60.0, gt=0),
+        release_heading_deg=t.number("release_heading_deg", 90.0),
+        alt_m=t.number("alt_m", 260.0, gt=0),
+        aircraft=t.string("aircraft", "minisgs"),
+        airspeed_m_s=t.number("airspeed_m_s", 12.0, gt=0),
+    )
+
+
+def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
+    return ControllerSpec(
+        output=Output(t.string("output", "position", choices=tuple(Output))),
+        rate_hz=t.number("rate_hz", 10.0, gt=0),
+        mass_kg=t.number("mass_kg", 100.0, gt=0),
+        ref_speed_max_m_s=t.number(
+            "ref_speed_max_m_s", round(REF_SPEED_FRACTION * units.airspeed_m_s, 9), gt=0
+        ),
+        d_0_m=t.number("d_0_m", 10.0, ge=0),
+        d_c_m=t.number("d_c_m", math.inf, gt=0, allow_inf=True),
+        peer_age_limit_s=t.number("peer_age_limit_s", 3.0, gt=0),
+        own_stale_s=t.number("own_stale_s", 1.0, gt=0),
+        failsafe_s=t.number("failsafe_s", 5.0, gt=0),
+        freeze_alt_m=t.number("freeze_alt_m", None, gt=0),
+        switch_quorum=t.number("switch_quorum", 0.75, gt=0, le=1),
+        guard_m=t.number("guard_m", 35.0, ge=0),
+    )
+
+
+def _radio(t: Table) -> RadioSpec:
+    return RadioSpec(
+        law=t.string("law", "all_to_all"),
+        R_t_dbm=t.number("R_t_dbm", -70.0),
+        packet_loss=t.number("packet_loss", 0.0, ge=0, lt=1),
+        range_m=t.number("range_m", math.inf, gt=0, allow_inf=True),
+        medium=t.number_table("medium"),
+    )
+
+
+def _outputs(t: Table) -> OutputsSpec:
+    return OutputsSpec(
+        tracks=TrackFormat(t.string("tracks", "csv", choices=tuple(TrackFormat))),
+        tlog=t.boolean("tlog", True),
+        can_log=t.boolean("can_log", True),
+        plot=t.boolean("plot", True),
+    )
+
+
+def _area(t: Table, index: int, base: Path) -> AreaSpec:
+    weights: dict[str, float] | None = None
+    value = t.raw("weights", "auto")
+    if isinstance(value, dict):
+        w = t.table("weights", WEIGHT_KEYS)
+        weights = {k: w.number(k, ge=0) for k in WEIGHT_KEYS if k in REQUIRED_WEIGHTS or w.has(k)}
+    elif value != "auto":
+        raise t.error(
+            "weights",
+            f'expected "auto" or a table {{{", ".join(REQUIRED_WEIGHTS)}, '
+            f"k_F?, k_AC?, k_O?}}, got {show(value)}",
+        )
+    return AreaSpec(
+        name=t.string("name", f"area{index}"),
+        units=t.integer("units", ge=1),
+        shape=read_shape(t, base),
+        weights=weights,
+    )

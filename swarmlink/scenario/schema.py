@@ -1,0 +1,362 @@
+"""The scenario's schema: frozen dataclasses, every default filled in, every path absolute.
+
+A :class:`Scenario` is what :func:`swarmlink.scenario.load` returns; its methods derive what the
+parts need (contours, formation areas, release positions). The closed sets of values are enums
+(``str`` subclasses, so they compare with and serialise as their TOML spelling).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from dataclasses import dataclass, fields, is_dataclass, replace
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmlink.errors import ParameterError, ScenarioError
+from swarmlink.laws.analysis import suggest_params, thesis_damping
+from swarmlink.laws.channel import ChannelParams
+from swarmlink.laws.contour import Contour
+from swarmlink.laws.formation import Area, FormationParams
+from swarmlink.laws.geo import LocalFrame
+from swarmlink.scenario.shapes import ShapeSpec
+from swarmlink.scenario.values import Table, show
+
+
+class Mode(StrEnum):
+    FAST = "fast"  # one process, lock-stepped, seeded
+    SITL = "sitl"  # real processes on 127.0.0.1
+
+
+class ReleasePattern(StrEnum):
+    LINE = "line"  # abreast, perpendicular to the heading
+    RING = "ring"  # facing the centre
+    GRID = "grid"
+
+
+class Output(StrEnum):
+    """What an agent sends its vehicle."""
+
+    VELOCITY = "velocity"  # SET_POSITION_TARGET_GLOBAL_INT, velocity only
+    ATTITUDE = "attitude"  # SET_ATTITUDE_TARGET
+    POSITION = "position"  # SET_POSITION_TARGET_GLOBAL_INT, position only
+
+
+class TrackFormat(StrEnum):
+    CSV = "csv"
+    PARQUET = "parquet"
+
+
+PARQUET_MODULES = ("pandas", "pyarrow")  # what tracks = "parquet" writes with (extra [parquet])
+WEIGHT_KEYS = ("k_A1", "k_A2", "k_R2", "k_M", "k_F", "k_AC", "k_O")
+REQUIRED_WEIGHTS = ("k_A1", "k_A2", "k_R2", "k_M")  # k_F defaults to thesis_damping, k_AC, k_O to 0
+#: Reference-point speed limit as a fraction of the glider's airspeed when not given (our choice:
+#: leaves the autopilot 20 % of airspeed to correct cross-track error).
+REF_SPEED_FRACTION = 0.8
+DEFAULT_SOURCE = "<default>"
+
+
+@dataclass(frozen=True)
+class AreaSpec:
+    name: str
+    units: int
+    shape: ShapeSpec
+    weights: dict[str, float] | None  # None means "auto" (analysis.suggest_params)
+
+
+@dataclass(frozen=True)
+class UnitsSpec:
+    release: ReleasePattern
+    release_center_m: tuple[float, float]  # east, north of the pattern's centre
+    release_spacing_m: float
+    release_heading_deg: float  # compass: 0 north, 90 east
+    alt_m: float  # release altitude above the origin's ground
+    aircraft: str  # JSBSim model name
+    airspeed_m_s: float
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    output: Output
+    rate_hz: float
+    mass_kg: float  # reference-point mass m in m z̈ = u
+    ref_speed_max_m_s: float
+    d_0_m: float  # operational diameter (4.4.1)
+    d_c_m: float  # sensing/communication range for F_M (4.4.8); inf for none
+    peer_age_limit_s: float
+    own_stale_s: float
+    failsafe_s: float
+    freeze_alt_m: float | None  # None: no freeze stage (§4.4.2)
+    switch_quorum: float
+    guard_m: float  # reference points keep this far inside an area: the vehicle circles them
+
+
+#: The swarm's RF channel (docs/theory.md §22): R_0 at 10 cm with a CC2591-class range
+#: extender and 3 dBi antennas, dBm; the CIR threshold before despreading (the CC2420 spreads 4 bits
+#: over 32 chips, 9 dB processing gain, so 0.01 on air is about the thesis' γ_t = 0.1 after it).
+SWARM_R0_DBM = -5.0
+SWARM_GAMMA_T = 0.01
+MESH_LAWS = ("all_to_all", "fixed")  # the swarm network is a mesh of peers (§5.1)
+
+
+@dataclass(frozen=True)
+class RadioSpec:
+    law: str  # mesh power-control law, one of MESH_LAWS
+    R_t_dbm: float  # target received power R_t (thesis §5.1, 5.1.9)
+    packet_loss: float
+    range_m: float
+    medium: dict[str, float]  # ChannelParams overrides, checked on load
+
+    def channel_params(self) -> ChannelParams:
+        """The swarm channel with ``medium``'s overrides (validated by :func:`cross_check`)."""
+        base = ChannelParams(r0_dbm=SWARM_R0_DBM, gamma_t=SWARM_GAMMA_T)
+        return replace(base, **self.medium)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class OutputsSpec:
+    tracks: TrackFormat
+    tlog: bool
+    can_log: bool
+    plot: bool
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A resolved scenario: every default filled in, every path absolute."""
+
+    name: str
+    seed: int
+    mode: Mode
+    speedup: float
+    time_limit_s: float
+    origin: LocalFrame
+    areas: tuple[AreaSpec, ...]
+    obstacles: tuple[ShapeSpec, ...]
+    units: UnitsSpec
+    controller: ControllerSpec
+    radio: RadioSpec
+    outputs: OutputsSpec
+    source: str  # file path, or "<default>"
+
+    @property
+    def n_units(self) -> int:
+        return sum(area.units for area in self.areas)
+
+    def assignment(self) -> np.ndarray:
+        """(N,) area index per unit: the first area's units first."""
+        return np.repeat(np.arange(len(self.areas)), [area.units for area in self.areas])
+
+    def contours(self) -> list[Contour]:
+        return [area.shape.build(self.origin, area.name) for area in self.areas]
+
+    def obstacle_contours(self) -> list[Contour]:
+        return [shape.build(self.origin, f"obstacle{i}") for i, shape in enumerate(self.obstacles)]
+
+    def formation_areas(self) -> list[Area]:
+        """Each area's contour and controller: ``auto`` weights from analysis.suggest_params, given
+        weights with k_F = thesis_damping (§4.5) unless set; d_0, d_c from the controller."""
+        ctl = self.controller
+        out = []
+        for i, (area, contour) in enumerate(zip(self.areas, self.contours(), strict=True)):
+            try:
+                if area.weights is None:
+                    params = suggest_params(
+                        contour, area.units, m=ctl.mass_kg, d_0=ctl.d_0_m
+                    ).params
+                else:
+                    w = area.weights
+                    k_F = w.get("k_F")
+                    params = FormationParams(
+                        k_A1=w["k_A1"],
+                        k_A2=w["k_A2"],
+                        k_R2=w["k_R2"],
+                        k_M=w["k_M"],
+                        k_F=(
+                            thesis_damping(ctl.mass_kg, w["k_A1"], contour.length)
+                            if k_F is None
+                            else k_F
+                        ),
+                        m=ctl.mass_kg,
+                        k_AC=w.get("k_AC", 0.0),
+                        k_O=w.get("k_O", 0.0),
+                    )
+                params = params.with_(d_0=ctl.d_0_m, d_c=ctl.d_c_m)
+            except ParameterError as err:
+                raise ScenarioError(f"{self.source}: areas[{i}].weights: {err}") from err
+            out.append(Area(contour, params))
+        return out
+
+    def release_positions(self) -> np.ndarray:
+        """Complex (N,) east + i·north, metres, of each unit at release; deterministic.
+
+        line: abreast, perpendicular to the heading, unit 0 on the left looking along the heading;
+        ring: circumference N·spacing, unit 0 due north of the centre, then clockwise; grid:
+        ceil(√N) columns, rows perpendicular to the heading, the first row leading, a short last
+        row filled from the left.
+        """
+        u = self.units
+        n = self.n_units
+        k = np.arange(n)
+        centre = complex(*u.release_center_m)
+        s = u.release_spacing_m
+        if u.release == ReleasePattern.RING:
+            theta = 2.0 * np.pi * k / n  # compass angle about the centre
+            return centre + n * s / (2.0 * np.pi) * (np.sin(theta) + 1j * np.cos(theta))
+        h = math.radians(u.release_heading_deg)
+        fwd = complex(math.sin(h), math.cos(h))  # along the heading, east + i·north
+        right = fwd * -1j
+        if u.release == ReleasePattern.LINE:
+            return centre + right * s * (k - (n - 1) / 2.0)
+        cols = math.isqrt(n - 1) + 1  # ceil(√N)
+        rows = -(-n // cols)
+        row, col = np.divmod(k, cols)
+        return centre + s * ((col - (cols - 1) / 2.0) * right + ((rows - 1) / 2.0 - row) * fwd)
+
+    def release_headings_deg(self) -> np.ndarray:
+        """(N,) compass heading at release: line/grid the pattern's heading; ring towards the centre."""
+        n = self.n_units
+        if self.units.release == ReleasePattern.RING:
+            return (360.0 * np.arange(n) / n + 180.0) % 360.0
+        return np.full(n, self.units.release_heading_deg % 360.0)
+
+    def with_overrides(
+        self,
+        *,
+        seed: int | None = None,
+        mode: str | None = None,
+        units: int | None = None,
+        speedup: float | None = None,
+    ) -> Scenario:
+        """The same scenario with command-line overrides, validated like the file's keys.
+
+        ``units``: a new total N split over the areas in proportion to their counts (largest
+        remainder, ties to the earlier area), every area keeping at least one unit.
+        """
+        given = {"seed": seed, "mode": mode, "speedup": speedup}
+        t = Table(
+            self.source, "scenario", {k: v for k, v in given.items() if v is not None}, tuple(given)
+        )
+        changes: dict[str, Any] = {}
+        if seed is not None:
+            changes["seed"] = t.integer("seed", ge=0)
+        if mode is not None:
+            changes["mode"] = Mode(t.string("mode", choices=tuple(Mode)))
+        if speedup is not None:
+            changes["speedup"] = t.number("speedup", gt=0)
+        if units is not None:
+            n_areas = len(self.areas)
+            u = Table(self.source, "", {"units (override)": units}, ("units (override)",))
+            total = u.integer("units (override)", ge=n_areas)
+            counts = split_units(total, [area.units for area in self.areas])
+            changes["areas"] = tuple(
+                replace(area, units=n) for area, n in zip(self.areas, counts, strict=True)
+            )
+        out = replace(self, **changes)
+        cross_check(out)
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able resolved scenario: every field in declaration order, inf as "inf", paths as
+        strings, origin as {lat_deg, lon_deg, alt_m}, weights None as "auto"."""
+        out = jsonable(self)
+        assert isinstance(out, dict)
+        return out
+
+
+
+def cross_check(s: Scenario) -> None:
+    """Rules between keys, checked on load and after overrides."""
+    src, ctl = s.source, s.controller
+    if s.radio.law not in MESH_LAWS:
+        raise ScenarioError(
+            f"{src}: radio.law: the swarm network is a mesh of peers; expected one of "
+            f"{', '.join(MESH_LAWS)}, got {s.radio.law!r}"
+        )
+    names = {f.name for f in fields(ChannelParams)}
+    bad = sorted(set(s.radio.medium) - names)
+    if bad:
+        raise ScenarioError(f"{src}: radio.medium: unknown key(s) {bad}; allowed: {sorted(names)}")
+    try:
+        s.radio.channel_params()
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{src}: radio.medium: {err}") from err
+    if s.outputs.tracks == TrackFormat.PARQUET:  # say so now, not after the run
+        missing = [m for m in PARQUET_MODULES if importlib.util.find_spec(m) is None]
+        if missing:
+            raise ScenarioError(
+                f"{src}: outputs.tracks = \"parquet\" needs {' and '.join(missing)}, not "
+                "installed: pip install 'swarmlink[parquet]' (or write tracks = \"csv\")"
+            )
+    if not ctl.d_c_m > ctl.d_0_m:
+        raise ScenarioError(
+            f"{src}: controller.d_c_m: expected > d_0_m ({ctl.d_0_m:g}), got {show(ctl.d_c_m)}"
+        )
+    if not ctl.failsafe_s > ctl.own_stale_s:
+        raise ScenarioError(
+            f"{src}: controller.failsafe_s: expected > own_stale_s "
+            f"({ctl.own_stale_s:g}), got {ctl.failsafe_s:g}"
+        )
+    if ctl.freeze_alt_m is not None and not ctl.freeze_alt_m < s.units.alt_m:
+        raise ScenarioError(
+            f"{src}: controller.freeze_alt_m: expected below the release altitude "
+            f"units.alt_m ({s.units.alt_m:g}), got {ctl.freeze_alt_m:g}"
+        )
+    seen: dict[str, int] = {}
+    for i, area in enumerate(s.areas):
+        if area.name in seen:
+            raise ScenarioError(
+                f"{src}: areas[{i}].name: {area.name!r} is already the name of "
+                f"areas[{seen[area.name]}]"
+            )
+        seen[area.name] = i
+        if area.weights is None and area.units < 2:
+            raise ScenarioError(
+                f'{src}: areas[{i}].units: weights "auto" (analysis.suggest_params)'
+                f" needs at least 2 units, got {area.units}; give a weights table"
+            )
+
+
+def split_units(total: int, counts: list[int]) -> list[int]:
+    """``total`` split in proportion to ``counts``: largest remainder, ties to the earlier area;
+    then every area gets at least one (total ≥ len(counts)), taken from the area furthest above
+    its quota (ties: the later area)."""
+    whole = sum(counts)
+    alloc = [total * c // whole for c in counts]
+    rem = [total * c % whole for c in counts]
+    for i in sorted(range(len(counts)), key=lambda i: (-rem[i], i))[: total - sum(alloc)]:
+        alloc[i] += 1
+    for i in range(len(counts)):
+        if alloc[i] == 0:
+            donors = [j for j in range(len(counts)) if alloc[j] >= 2]
+            j = max(donors, key=lambda j: (alloc[j] * whole - total * counts[j], j))
+            alloc[j] -= 1
+            alloc[i] = 1
+    return alloc
+
+
+def jsonable(value: Any) -> Any:
+    if isinstance(value, LocalFrame):
+        return {"lat_deg": value.lat0_deg, "lon_deg": value.lon0_deg, "alt_m": value.alt0_m}
+    if is_dataclass(value) and not isinstance(value, type):
+        out = {
+            f.name: jsonable(getattr(value, f.name))
+            for f in fields(value)
+            if not f.name.startswith("_")
+        }
+        if isinstance(value, AreaSpec) and value.weights is None:
+            out["weights"] = "auto"
+        return out
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, tuple | list):
+        return [jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    return value
+

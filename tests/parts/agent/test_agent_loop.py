@@ -1,0 +1,93 @@
+"""The agent's I/O loop on real sockets: it ticks on its vehicle's time, against a real SITL."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from swarmlink import scenario
+from swarmlink.adapters.can.bus import MemoryCanNetwork
+from swarmlink.adapters.contracts import SetpointKind, TickRecord
+from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.parts.agent.config import AgentConfig
+from swarmlink.parts.agent.loop import AgentLoop
+from swarmlink.parts.agent.node import Agent
+from swarmlink.parts.clock import FollowClock, StepClock, WallClock
+from swarmlink.run.build import release_states
+
+SCN = scenario.default().with_overrides(units=2)
+WAIT_S = 20.0  # real-time bound on a loaded machine; never asserted as a speed
+
+
+def _sitl_at_release(children):
+    st = release_states(SCN)[0]
+    return children.sitl("--port", 0, "--lockstep", "--lat", st.lat_deg, "--lon", st.lon_deg,
+                         "--alt-m", st.alt_m, "--terrain-alt-m", st.terrain_alt_m,
+                         "--heading-deg", st.heading_deg, "--airspeed-m-s", st.airspeed_m_s)
+
+
+def test_the_loop_ticks_on_its_vehicles_time_then_holds_when_it_falls_silent(
+    children, ground_station
+):
+    sitl = _sitl_at_release(children)
+    port = sitl.ready.address("udp")[1]
+    records: list[TickRecord] = []
+    base = WallClock(1.0)
+    loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), UdpTransport(),
+                     ("127.0.0.1", port), UdpTransport(), None, None, FollowClock(base),
+                     records.append)
+    gcs = ground_station(port)
+    try:
+        end = time.monotonic() + WAIT_S
+        while not loop.agent.endpoint.vehicle_parser.accepted and time.monotonic() < end:
+            loop.poll()  # its hello makes the vehicle stream to it
+            gcs.step_to(0.0)
+            loop.wait(0.05)
+        wall0 = time.monotonic()
+        for k in range(1, 31):  # the vehicle's time moves only when stepped: 0.1 s at a time
+            gcs.step_to(0.1 * k)
+            end = time.monotonic() + WAIT_S
+            while _own_ms(loop) < 100 * k and time.monotonic() < end:
+                loop.wait(0.02)
+                loop.poll()
+            time.sleep(0.05)  # the wall goes slower than the vehicle's 0.1 s a step
+            loop.poll()
+        wall_s = time.monotonic() - wall0
+        t_last = _own_ms(loop) / 1000.0
+        assert t_last == pytest.approx(3.0, abs=1e-9)
+        flown = [r for r in records if r.setpoint == SetpointKind.POSITION]
+        # a tick per 0.1 s of the vehicle's time, however long the wall took (never the wall's rate)
+        assert len(flown) >= 29 and flown[-1].t_s <= t_last + 0.1, (len(flown), wall_s)
+        # the vehicle falls silent: the clock runs on (wall × 1), the agent holds, then stops
+        silent_end = time.monotonic() + 8.0
+        while time.monotonic() < silent_end and records[-1].setpoint != SetpointKind.NONE:
+            loop.wait(min(loop.poll(), 0.05))
+        kinds = [r.setpoint for r in records if r.t_s > t_last]
+        assert SetpointKind.HOLD in kinds and kinds[-1] == SetpointKind.NONE
+    finally:
+        gcs.close()
+        loop.close()
+
+
+def _own_ms(loop: AgentLoop) -> int:
+    return -1 if loop.agent.own is None else loop.agent.own.time_boot_ms
+
+
+def test_a_dead_bus_does_not_stop_the_controller(position_datagram):
+    """The radio's position just stops going out; the setpoints keep coming."""
+    clock = StepClock()
+    bus = MemoryCanNetwork().bus()
+    vehicle, swarm = UdpTransport(), UdpTransport()
+    loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), vehicle, ("127.0.0.1", 9),
+                     swarm, None, bus, FollowClock(clock))
+    with UdpTransport() as fake_vehicle:
+        bus.shutdown()  # the bus server went away
+        for k in range(1, 6):
+            clock.advance(0.1)
+            fake_vehicle.send(position_datagram(1, -800.0, 0.0, t_ms=100 * k), vehicle.local_address)
+            vehicle.wait(1.0)
+            loop.poll()
+        assert loop.bus is None and loop.agent.own is not None
+        assert loop.agent.endpoint.last_setpoint is not None
+    loop.close()

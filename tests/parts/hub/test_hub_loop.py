@@ -1,0 +1,67 @@
+"""The hub's I/O loop on a real UDP socket: it learns each agent by its system id, relays over the
+links the medium delivered, counts what is not from an agent, and outlives its bus."""
+
+from __future__ import annotations
+
+import time
+
+from swarmlink import scenario
+from swarmlink.adapters.can import MEDIUM_NODE_ID, encode
+from swarmlink.adapters.can.bus import MemoryCanNetwork
+from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.parts.clock import StepClock
+from swarmlink.parts.hub.loop import RECEIVES, HubLoop
+from swarmlink.parts.hub.relay import HubConfig, SwarmHub
+
+FRAME = scenario.default().origin
+
+
+def rssi(tx: int, rx: int):
+    return encode("RADIO_RSSI", MEDIUM_NODE_ID, receiver=rx, transmitter=tx, seq=1, kind="data",
+                  delivered="delivered", lqi=100, rssi_dbm=-70.0, cir_db=10.0)
+
+
+def _recv_all(t: UdpTransport) -> list[bytes]:
+    t.wait(1.0)
+    return [d for d, _ in t.drain(100)]
+
+
+def test_the_loop_relays_between_agents_it_learnt_by_system_id(position_datagram):
+    wire = MemoryCanNetwork()
+    medium = wire.bus()
+    clock = StepClock(1.0)
+    loop = HubLoop(SwarmHub(HubConfig(3, FRAME)), UdpTransport(), wire.bus(receive=RECEIVES), clock)
+    hub_addr = loop.transport.local_address
+    a1, a2 = UdpTransport(), UdpTransport()
+    try:
+        medium.send(rssi(1, 2))  # the medium heard unit 1's packet at unit 2, not the reverse
+        a2.send(position_datagram(2, 60.0, 0.0), hub_addr)  # unit 2 says hello first
+        loop.transport.wait(1.0)
+        loop.poll()
+        a1.send(position_datagram(1, 0.0, 0.0), hub_addr)
+        a1.send(position_datagram(200, 0.0, 0.0), hub_addr)  # a system id that is no agent's
+        a1.send(b"\x00garbage", hub_addr)
+        end = time.monotonic() + 5.0
+        while loop.unknown < 2 and time.monotonic() < end:
+            loop.transport.wait(0.1)
+            loop.poll()
+        assert len(_recv_all(a2)) == 1 and a1.drain(10) == []  # 2 -> 1 was never delivered
+        assert loop.unknown == 2
+        c = loop.counters()
+        assert c.delivered[0, 1] == 1 and c.dropped[1, 0] == 1 and c.unknown_datagrams == 2
+        medium.shutdown()
+    finally:
+        for t in (a1, a2):
+            t.close()
+        loop.close()
+
+
+def test_a_dead_bus_leaves_the_hub_relaying_until_its_links_age_out(position_datagram):
+    wire = MemoryCanNetwork()
+    bus = wire.bus(receive=RECEIVES)
+    clock = StepClock(1.0)
+    loop = HubLoop(SwarmHub(HubConfig(2, FRAME)), UdpTransport(), bus, clock)
+    bus.shutdown()  # as when the bus server dies: the next read raises
+    loop.poll()
+    assert loop.bus is None  # closed and forgotten, not fatal
+    loop.close()

@@ -1,0 +1,285 @@
+"""`swarmlink run` end to end: the default scenario in fast mode, its outputs opened with the tools
+people have (pymavlink for the tlog, cantools for the CAN log), faults, and sitl mode (slow)."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from swarmlink import scenario
+from swarmlink.adapters.can import decode
+from swarmlink.adapters.contracts import HubCounters, RadioCounters, SetpointKind, TickRecord
+from swarmlink.laws import metrics
+from swarmlink.run.fast import FastSwarm, run_fast
+from swarmlink.run.outputs import summary
+from swarmlink.run.recording import Recorder
+from swarmlink.run.scoring import KEEP_UP_RATIO, keeping_up, lost_units, outcome
+from swarmlink.run.sitl import run_sitl
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("default-fast")
+    return out, run_fast(scenario.default(), out, progress=False)
+
+
+def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
+    out, result = default_run
+    m = result["metrics"]
+    scn = scenario.default()
+    assert m["units_deployed"] == scn.n_units == 12 and m["units_lost"] == 0
+    assert m["inside_fraction"] == 1.0
+    assert m["min_separation_m"] >= scn.controller.d_0_m
+    assert m["stage_switch_alt_m"] is not None and 0 < m["stage_switch_alt_m"] < scn.units.alt_m
+    assert 0 < m["packet_delivery_ratio"] <= 1 and m["radio_energy_mJ"] > 0
+    saved = json.loads((out / "outcome.json").read_text())
+    assert saved["metrics"] == m and saved["scenario"]["name"] == "default"
+    assert all(u["touchdown"] is not None and u["inside"] for u in saved["units"])
+
+
+def test_tlog_opens_with_pymavlink(default_run):
+    out, _ = default_run
+    mlog = mavutil.mavlink_connection(str(out / "flight.tlog"), dialect="common")
+    kinds: dict[str, int] = {}
+    touchdowns = 0
+    while (msg := mlog.recv_match()) is not None:
+        kinds[msg.get_type()] = kinds.get(msg.get_type(), 0) + 1
+        touchdowns += msg.get_type() == "STATUSTEXT" and msg.text.startswith("touchdown")
+    assert kinds.get("GLOBAL_POSITION_INT", 0) > 1000
+    assert kinds.get("SET_POSITION_TARGET_GLOBAL_INT", 0) > 1000
+    assert touchdowns == 12 and "BAD_DATA" not in kinds
+
+
+def test_can_log_decodes_with_cantools(default_run):
+    out, _ = default_run
+    names: dict[str, int] = {}
+    for msg in can.LogReader(str(out / "can.blf")):
+        f = decode(msg)  # cantools with the shipped DBC (frame-id mask drops the node id)
+        names[f.name] = names.get(f.name, 0) + 1
+    assert {"RADIO_TX", "RADIO_RSSI", "RADIO_ACK", "RADIO_POSITION", "RADIO_STATUS"} <= set(names)
+
+
+def test_tracks_csv_has_the_documented_columns(default_run):
+    out, _ = default_run
+    header = (out / "tracks.csv").read_text().splitlines()[0]
+    assert header == "t,unit,lat,lon,alt,x,y,vx,vy,stage,setpoint,ref_x,ref_y"
+    assert (out / "plot.png").stat().st_size > 20_000
+
+
+def test_parquet_tracks_hold_what_the_csv_holds(tmp_path: Path, small_scenario):
+    import pandas as pd  # the [parquet] extra: the test extras install it
+
+    run_fast(small_scenario(units="2", tracks='"parquet"'), tmp_path / "pq", progress=False)
+    run_fast(small_scenario(units="2"), tmp_path / "csv", progress=False)
+    pq = pd.read_parquet(tmp_path / "pq" / "tracks.parquet")
+    csv_ = pd.read_csv(tmp_path / "csv" / "tracks.csv")
+    assert list(pq.columns) == list(csv_.columns) and len(pq) == len(csv_) > 100
+    pd.testing.assert_frame_equal(pq, csv_, check_dtype=False)
+
+
+def test_parquet_tracks_without_pyarrow_are_refused_on_load(
+    monkeypatch: pytest.MonkeyPatch, small_scenario
+):
+    """pyarrow cannot be uninstalled under a running test: find_spec stands in for its absence."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "pyarrow" else real(name, *a))
+    with pytest.raises(scenario.ScenarioError, match=r"outputs.tracks = \"parquet\" needs pyarrow"):
+        small_scenario(tracks='"parquet"')
+
+
+def test_fast_mode_is_byte_identical_for_a_seed(tmp_path: Path, small_scenario):
+    scn = small_scenario()
+    run_fast(scn, tmp_path / "a", progress=False)
+    run_fast(scn, tmp_path / "b", progress=False)
+    assert (tmp_path / "a" / "outcome.json").read_bytes() == (tmp_path / "b" / "outcome.json").read_bytes()
+    run_fast(scn.with_overrides(seed=2), tmp_path / "c", progress=False)
+    assert (tmp_path / "a" / "outcome.json").read_bytes() != (tmp_path / "c" / "outcome.json").read_bytes()
+
+
+def test_range_limited_links_fail_and_the_swarm_still_lands_inside(
+    tmp_path: Path, small_scenario
+):
+    # 120 m range: neighbours 60 m apart at release hear each other, the line's ends (240 m) do not
+    result = run_fast(small_scenario(range_m="120.0"), tmp_path, progress=False)
+    m = result["metrics"]
+    assert m["packet_delivery_ratio"] < 0.9
+    assert m["inside_fraction"] == 1.0
+
+
+def test_a_lost_vehicle_is_recorded_and_the_others_land_inside(tmp_path: Path, small_scenario):
+    scn = small_scenario()
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec)
+    while swarm.t_s < 30.0:
+        swarm.step()
+    swarm.kill(2)
+    duration = swarm.run()
+    rec.close()
+    lost = lost_units(rec, swarm.dead)
+    result = outcome(scn, rec, swarm.hub.counters(), duration, lost)
+    assert [u["lost"] for u in result["units"]] == [False, False, True, False, False]
+    assert result["metrics"]["units_deployed"] == 4 and result["metrics"]["inside_fraction"] == 1.0
+
+
+def test_check_and_run_reject_a_bad_scenario(tmp_path: Path, scenario_text):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(scenario_text(law='"direct"'))
+    cli = [sys.executable, "-m", "swarmlink"]
+    r = subprocess.run([*cli, "run", str(bad), "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 2 and "radio.law" in r.stderr and "mesh" in r.stderr
+    bad.write_text(scenario_text(units="-3"))
+    r = subprocess.run([*cli, "check", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 2 and "areas[0].units" in r.stderr
+
+
+def _reference_hex(out_dir: Path) -> float:
+    """Hex ratio of every unit's last reference point (tracks.csv), in the default area."""
+    last: dict[str, complex] = {}
+    with open(out_dir / "tracks.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            last[row["unit"]] = complex(float(row["ref_x"]), float(row["ref_y"]))
+    area = scenario.default().formation_areas()[0]  # the real area, not the guarded one
+    return metrics.hex_ratio(area.contour, np.array(list(last.values())))
+
+
+def _interrupt_run(tmp_path: Path, *args: str) -> tuple[int, str, Path]:
+    """``swarmlink run`` as a user starts it, Ctrl-C (SIGINT to it alone) once its tlog has grown
+    past 20 kB, i.e. mid-flight; its exit code, its stdout and its run directory."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "swarmlink", "run", *args, "--out", str(out),
+                          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tlog, end = out / "flight.tlog", time.monotonic() + 120.0
+    while not (tlog.exists() and tlog.stat().st_size > 20_000) and p.poll() is None:
+        assert time.monotonic() < end, "the run never got going"
+        time.sleep(0.1)
+    assert p.poll() is None, p.communicate()  # still flying when interrupted
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120.0)
+    assert "Traceback" not in stderr, stderr
+    return p.returncode, stdout, out
+
+
+def test_ctrl_c_in_fast_mode_writes_and_scores_what_was_recorded(tmp_path: Path):
+    rc, stdout, out = _interrupt_run(tmp_path, "--mode", "fast", "--units", "4")
+    assert rc == 130  # 128 + SIGINT, as a shell reports an interrupted command
+    result = json.loads((out / "outcome.json").read_text())
+    t_stop = result["interrupted_at_s"]
+    assert 0.0 < t_stop < 100.0  # long before any touchdown (the default run lands at ~285 s)
+    assert result["metrics"]["duration_s"] == t_stop and result["metrics"]["units_lost"] == 4
+    with open(out / "tracks.csv", newline="") as fh:
+        t = [float(row["t"]) for row in csv.DictReader(fh)]
+    assert t and max(t) <= t_stop + 1e-6  # the tracks up to the interrupt, nothing invented
+    assert "INTERRUPTED at t = " in stdout and (out / "plot.png").exists()
+
+
+def test_ctrl_c_in_sitl_mode_stops_every_child_and_writes_the_outcome(tmp_path: Path):
+    rc, stdout, out = _interrupt_run(tmp_path, "--mode", "sitl", "--units", "2")
+    assert rc == 130
+    result = json.loads((out / "outcome.json").read_text())
+    assert result["interrupted_at_s"] > 0.0 and "INTERRUPTED" in stdout
+    # no child outlives the run: each was started with a path inside the run directory
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout
+    assert left.strip() == "", left
+
+
+@pytest.mark.slow
+def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_run):
+    fast_dir, fast = default_run
+    result = run_sitl(scenario.default(), tmp_path, progress=False)
+    m = result["metrics"]
+    # the comparison below means something only if every process kept up with the speedup
+    kept = {k: result["sitl"][k] for k in ("agent_tick_ratio", "radio_tx_ratio")}
+    assert all(r is not None and r >= KEEP_UP_RATIO for r in kept.values()), kept
+    assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0 == fast["metrics"]["inside_fraction"]
+    # the radio layer's figures come from the radio host's counters; the same 12 radios listening
+    # for the same ~284 sim s spend the same energy (RX current dominates), 5 % for the run length
+    assert m["radio_energy_mJ"] == pytest.approx(fast["metrics"]["radio_energy_mJ"], rel=0.05)
+    # Same scenario and seed: the touchdowns' hex ratio within the issue's 20 %. The gliders land
+    # on their frozen reference points (the SITL's final glide; 96 fast-mode touchdowns over seeds
+    # 1–8 were 1.0–7.9 m from them), so the touchdowns' hex ratio follows the references' (the
+    # difference had sd 0.009 over those seeds) and sitl differs from fast mode only by the
+    # formation the controllers built. That is checked too, also at 20 % (measured before the final
+    # glide: 0.790 vs 0.767).
+    fast_ref, sitl_ref = _reference_hex(fast_dir), _reference_hex(tmp_path)
+    assert abs(sitl_ref - fast_ref) <= 0.2 * fast_ref, (sitl_ref, fast_ref)
+    fast_hex = fast["metrics"]["hex_ratio"]
+    assert abs(m["hex_ratio"] - fast_hex) <= 0.2 * fast_hex, (m["hex_ratio"], fast_hex)
+    mlog = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"), dialect="common")
+    n = 0
+    while (msg := mlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+        n += msg.get_srcSystem() in range(1, 13)
+    assert n > 1000
+    frames = [decode(f) for f in can.LogReader(str(tmp_path / "can.blf"))]
+    assert len(frames) > 1000
+
+
+@pytest.mark.slow
+def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
+    scn_file = tmp_path / "small.toml"
+    scn_file.write_text(scenario_text(alt_m="80.0", units="4", freeze_alt_m="15.0", speedup="4.0"))
+    scn = scenario.load(scn_file)
+    result = run_sitl(scn, tmp_path / "run", progress=False, kill_sitl_at={1: 20.0})
+    assert [u["lost"] for u in result["units"]] == [False, True, False, False]
+    assert result["metrics"]["inside_fraction"] == 1.0
+    assert any(e["process"] == "sitl-2" and e["event"] == "killed" for e in result["events"])
+    assert any(e["process"] == "sitl-2" and e["event"] == "died" for e in result["events"])
+
+
+
+def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path, small_scenario):
+    scn = small_scenario(units="2")
+    rec = Recorder(tmp_path, scn)
+    for k, period in ((0, 0.1), (1, 0.2)):  # unit 1 ticked at half the controller rate
+        for t in np.arange(0.0, 100.0, period):
+            record = TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, SetpointKind.POSITION, 1)
+            rec.tracks.append((k, record))
+    rec.can_log.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
+    rec.close()
+    ratios = keeping_up(rec, scn, 100.0)  # the radio host's counters span 100 sim s
+    assert ratios == {"agent_tick_ratio": pytest.approx(0.5, abs=0.01), "radio_tx_ratio": 0.5}
+    # by the radio host's own clock 200 s passed: unit 1 then made a quarter of its packets
+    assert keeping_up(rec, scn, 200.0)["radio_tx_ratio"] == 0.25
+    assert keeping_up(rec, scn, None)["radio_tx_ratio"] is None  # no counters: unknown, not 0
+    result = {"metrics": dict.fromkeys(("units_deployed", "units_lost", "inside_fraction",
+              "min_separation_m", "hex_ratio", "coverage_fraction", "stage_switch_t_s",
+              "stage_switch_alt_m", "release_altitude_bound_m", "packet_delivery_ratio",
+              "packets_delivered", "packets_dropped", "radio_energy_mJ", "duration_s")),
+              "sitl": {"speedup": 3.0, "real_time_factor": 3.0, **ratios}}  # fmt: skip
+    assert "did not keep up at speedup 3.0" in summary(scn, result, tmp_path, "sitl")
+    result["sitl"].update(agent_tick_ratio=1.0, radio_tx_ratio=0.99)
+    assert "WARNING" not in summary(scn, result, tmp_path, "sitl")
+
+
+
+def test_radio_counters_fill_the_recorder_and_a_missing_file_is_unknown(
+    tmp_path: Path, small_scenario
+):
+    rec = Recorder(tmp_path, small_scenario(units="2"), can_log=False)
+    path = tmp_path / "radio.json"
+    rec.can_log.fill(RadioCounters.read(path, 2))  # the radio host died before writing it
+    assert np.isnan(rec.can_log.energy_mJ).all()  # unknown energy, null in outcome.json
+    RadioCounters(np.array([7, 9]), np.array([1.5, 2.5]), 9.5).write(path)
+    rec.can_log.fill(RadioCounters.read(path, 2))
+    assert rec.can_log.radio_tx.tolist() == [7, 9] and rec.can_log.energy_mJ.tolist() == [1.5, 2.5]
+    rec.close()
+    assert not (tmp_path / "can.blf").exists()  # sitl mode: the radio host writes the CAN log
+
+
+def test_a_hub_that_died_unrecorded_reads_as_unknown_delivery(tmp_path: Path, small_scenario):
+    scn = small_scenario(units="2")
+    rec = Recorder(tmp_path, scn)
+    rec.close()
+    result = outcome(scn, rec, HubCounters.read(tmp_path / "hub.json", 2), 10.0, [0, 1])
+    assert result["metrics"]["packet_delivery_ratio"] is None
+    assert result["metrics"]["packets_delivered"] == 0
