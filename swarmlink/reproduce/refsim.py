@@ -240,137 +240,156 @@ class RefSimResult:
 
 def simulate(cfg: RefSimConfig) -> RefSimResult:
     """Run the scenario to touchdown of every unit (or to ``t_max_s`` when planar)."""
-    rng = np.random.default_rng(cfg.seed)
-    n0 = cfg.z0.size
-    capacity = n0 + sum(len(e.z0) for e in cfg.events if isinstance(e, AddUnits))
-    z = np.full(capacity, np.nan + 0j)
-    z[:n0] = cfg.z0
-    v = np.zeros(capacity, np.complex128)
-    planar = cfg.vertical is None
-    alt0 = np.full(capacity, np.nan)
-    t_rel = np.zeros(capacity)  # release time per unit (added units release when they join)
-    if not planar:
-        alt0[:n0] = np.broadcast_to(np.asarray(cfg.release_alt_m, float), (n0,))
-    alt = alt0.copy()
-    form = Formation(
-        list(cfg.areas), np.asarray(cfg.assignment, int), cfg.obstacles, cfg.freeze_alt_m
-    )
-    area_of = np.asarray(cfg.assignment, int).copy()
-    mass = np.ones(capacity)
-    mass[:n0] = [cfg.areas[a].params.m for a in area_of]
-    real = cfg.realism
-    peers = PeerTable(n0, real.peer_age_limit_s) if real.packet_loss > 0 else None
+    world = _World(cfg)
     pending = sorted(cfg.events, key=lambda e: e.t_s)
-    n_steps = math.ceil(cfg.t_max_s / cfg.dt_s - 1e-9)
-    rec_t, rec_z, rec_v, rec_u, rec_alt, rec_stage = [], [], [], [], [], []
-    switches: list[StageSwitch] = []
-    touchdowns: list[Touchdown] = []
-    removed: list[int] = []
-    prev_stage = form.stage.copy()
-    u_all = np.zeros(capacity, np.complex128)
-
-    def record(t: float) -> None:
-        n = form.n_units
-        flying = np.zeros(capacity, bool)
-        flying[:n] = form.active
-        rec_t.append(t)
-        rec_z.append(np.where(flying, z, np.nan))
-        rec_v.append(np.where(flying, v, np.nan))
-        rec_u.append(np.where(flying, u_all, np.nan))
-        rec_alt.append(np.where(flying, alt, np.nan))
-        st = np.zeros(capacity, np.int8)
-        st[:n] = form.stage
-        rec_stage.append(st)
-
-    record(0.0)
-    for step in range(n_steps):
+    for step in range(math.ceil(cfg.t_max_s / cfg.dt_s - 1e-9)):
         t = step * cfg.dt_s
         while pending and pending[0].t_s <= t + 1e-12:
-            ev = pending.pop(0)
-            if isinstance(ev, ShapeChange):
-                form.set_contour(ev.area, ev.contour, ev.params)
-            elif isinstance(ev, RemoveUnits):
-                form.remove_units(list(ev.ids))
-                removed.extend(ev.ids)
-            else:
-                n_before = form.n_units
-                ids = form.add_units(ev.area, len(ev.z0))
-                z[ids] = np.asarray(ev.z0, np.complex128)
-                v[ids] = 0
-                mass[ids] = cfg.areas[ev.area].params.m
-                area_of = np.r_[area_of, np.full(len(ids), ev.area)]
-                if not planar:
-                    flying_alt = alt[:n_before][form.active[:n_before]]
-                    a_new = ev.alt_m if ev.alt_m is not None else float(np.mean(flying_alt))
-                    alt0[ids], alt[ids], t_rel[ids] = a_new, a_new, t
-                if peers is not None:
-                    peers.grow(form.n_units)
-                prev_stage = np.r_[prev_stage, form.stage[ids]]
-        n = form.n_units
-        act = form.active
-        if not act.any():
+            world.apply(pending.pop(0), t)
+        if not world.form.active.any():
             break
-        zn, vn = z[:n], v[:n]
+        world.step(t)
+        world.note_switches(t)
+        if cfg.vertical is not None:
+            world.fall(cfg.vertical, t + cfg.dt_s)
+        if (step + 1) % cfg.record_every == 0 or not world.form.active.any():
+            world.record(t + cfg.dt_s)
+    return world.result()
+
+
+class _World:
+    """The point masses of one run: positions, velocities, altitudes, the controller, the record."""
+
+    def __init__(self, cfg: RefSimConfig):
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.seed)
+        n0 = cfg.z0.size
+        cap = n0 + sum(len(e.z0) for e in cfg.events if isinstance(e, AddUnits))
+        self.z = np.full(cap, np.nan + 0j)
+        self.z[:n0] = cfg.z0
+        self.v = np.zeros(cap, np.complex128)
+        self.u = np.zeros(cap, np.complex128)
+        self.planar = cfg.vertical is None
+        self.alt0 = np.full(cap, np.nan)
+        self.t_rel = np.zeros(cap)  # release time per unit (added units release when they join)
+        if not self.planar:
+            self.alt0[:n0] = np.broadcast_to(np.asarray(cfg.release_alt_m, float), (n0,))
+        self.alt = self.alt0.copy()
+        self.form = Formation(
+            list(cfg.areas), np.asarray(cfg.assignment, int), cfg.obstacles, cfg.freeze_alt_m
+        )
+        self.area_of = np.asarray(cfg.assignment, int).copy()
+        self.mass = np.ones(cap)
+        self.mass[:n0] = [cfg.areas[a].params.m for a in self.area_of]
+        real = cfg.realism
+        self.peers = PeerTable(n0, real.peer_age_limit_s) if real.packet_loss > 0 else None
+        self.prev_stage = self.form.stage.copy()
+        self.rec: dict[str, list] = {k: [] for k in ("t", "z", "v", "u", "alt", "stage")}
+        self.switches: list[StageSwitch] = []
+        self.touchdowns: list[Touchdown] = []
+        self.removed: list[int] = []
+        self.record(0.0)
+
+    def record(self, t: float) -> None:
+        n, cap = self.form.n_units, self.z.size
+        flying = np.zeros(cap, bool)
+        flying[:n] = self.form.active
+        self.rec["t"].append(t)
+        for key, arr in (("z", self.z), ("v", self.v), ("u", self.u), ("alt", self.alt)):
+            self.rec[key].append(np.where(flying, arr, np.nan))
+        st = np.zeros(cap, np.int8)
+        st[:n] = self.form.stage
+        self.rec["stage"].append(st)
+
+    def apply(self, ev: Event, t: float) -> None:
+        """A shape change, units removed or units added (§4.5.4, §4.5.5)."""
+        form = self.form
+        if isinstance(ev, ShapeChange):
+            form.set_contour(ev.area, ev.contour, ev.params)
+            return
+        if isinstance(ev, RemoveUnits):
+            form.remove_units(list(ev.ids))
+            self.removed.extend(ev.ids)
+            return
+        n_before = form.n_units
+        ids = form.add_units(ev.area, len(ev.z0))
+        self.z[ids] = np.asarray(ev.z0, np.complex128)
+        self.v[ids] = 0
+        self.mass[ids] = self.cfg.areas[ev.area].params.m
+        self.area_of = np.r_[self.area_of, np.full(len(ids), ev.area)]
+        if not self.planar:
+            flying_alt = self.alt[:n_before][form.active[:n_before]]
+            a_new = ev.alt_m if ev.alt_m is not None else float(np.mean(flying_alt))
+            self.alt0[ids], self.alt[ids], self.t_rel[ids] = a_new, a_new, t
+        if self.peers is not None:
+            self.peers.grow(form.n_units)
+        self.prev_stage = np.r_[self.prev_stage, form.stage[ids]]
+
+    def step(self, t: float) -> None:
+        """Measure (GPS noise), hear the peers (packet loss), control, integrate with drag."""
+        real, form, n = self.cfg.realism, self.form, self.form.n_units
+        act = form.active
+        zn, vn = self.z[:n], self.v[:n]
         meas = zn.copy()
         if real.gps_sigma_m > 0:
-            noise = rng.normal(0.0, real.gps_sigma_m, (n, 2)) @ np.array([1.0, 1j])
+            noise = self.rng.normal(0.0, real.gps_sigma_m, (n, 2)) @ np.array([1.0, 1j])
             meas = np.where(act, zn + noise, zn)
         meas_safe = np.where(act, meas, 0)
         known = mask = None
-        if peers is not None:
-            delivered = (rng.random((n, n)) >= real.packet_loss) & act[None, :] & act[:, None]
-            peers.hear(delivered, meas_safe, t)
-            known, mask = peers.view(t)
-        u = form.control(
-            meas_safe,
-            np.where(act, vn, 0),
-            alt_m=np.where(act, alt[:n], np.inf),
-            known=known,
-            known_mask=mask,
-        )
+        if self.peers is not None:
+            delivered = (self.rng.random((n, n)) >= real.packet_loss) & act[None, :] & act[:, None]
+            self.peers.hear(delivered, meas_safe, t)
+            known, mask = self.peers.view(t)
+        u = form.control(meas_safe, np.where(act, vn, 0), alt_m=np.where(act, self.alt[:n], np.inf),
+                         known=known, known_mask=mask)
         phys = u.copy()
         if real.A_rh > 0 and real.C_dh > 0:
             phys += forces.horizontal_drag(np.where(act, vn, 0), real.rho, real.A_rh, real.C_dh)
-        z_new, v_new = integrate(zn, vn, phys, mass[:n], cfg.dt_s)
-        z[:n] = np.where(act, z_new, zn)
-        v[:n] = np.where(act, v_new, vn)
-        u_all[:n] = np.where(act, u, 0)
-        t_next = t + cfg.dt_s
-        for a in range(len(cfg.areas)):
+        z_new, v_new = integrate(zn, vn, phys, self.mass[:n], self.cfg.dt_s)
+        self.z[:n] = np.where(act, z_new, zn)
+        self.v[:n] = np.where(act, v_new, vn)
+        self.u[:n] = np.where(act, u, 0)
+
+    def note_switches(self, t: float) -> None:
+        """The first stage switch of each area: when, how high, how far the units had fallen."""
+        form, alt, alt0 = self.form, self.alt, self.alt0
+        for a in range(len(self.cfg.areas)):
             members = np.flatnonzero(form.assignment == a)
-            was = prev_stage[members] == Stage.COHESIVE
+            was = self.prev_stage[members] == Stage.COHESIVE
             now = form.stage[members] != Stage.COHESIVE
-            if members.size and was.any() and now.any() and not any(s.area == a for s in switches):
-                mean_alt = float(np.mean(alt[members])) if not planar else math.nan
-                travel = float(np.mean(alt0[members] - alt[members])) if not planar else math.nan
-                switches.append(StageSwitch(a, t, mean_alt, travel, z[members].copy()))
-        prev_stage = form.stage.copy()
-        if not planar:
-            assert cfg.vertical is not None
-            # one fall per distinct release time (units released together fall together)
-            t_rels, which = np.unique(t_rel[:n], return_inverse=True)
-            fallen = np.array([cfg.vertical.fallen_m(max(0.0, t_next - tr)) for tr in t_rels])
-            alt[:n] = alt0[:n] - fallen[which]
-            landed = np.flatnonzero(act & (alt[:n] <= 0))
-            for k in landed:
-                touchdowns.append(Touchdown(int(k), t_next, complex(z[k])))
-            if landed.size:
-                alt[landed] = 0.0
-                form.remove_units(landed)
-        if (step + 1) % cfg.record_every == 0 or not form.active.any():
-            record(t_next)
-    n = form.n_units
-    return RefSimResult(
-        config=cfg,
-        t_s=np.asarray(rec_t),
-        z=np.asarray(rec_z)[:, :n],
-        v=np.asarray(rec_v)[:, :n],
-        u=np.asarray(rec_u)[:, :n],
-        alt_m=np.asarray(rec_alt)[:, :n],
-        stage=np.asarray(rec_stage)[:, :n],
-        switches=switches,
-        touchdowns=touchdowns,
-        assignment=form.assignment.copy(),
-        area_of=area_of,
-        removed=removed,
-    )
+            if members.size and was.any() and now.any() and not any(s.area == a for s in self.switches):
+                mean_alt = float(np.mean(alt[members])) if not self.planar else math.nan
+                travel = float(np.mean(alt0[members] - alt[members])) if not self.planar else math.nan
+                self.switches.append(StageSwitch(a, t, mean_alt, travel, self.z[members].copy()))
+        self.prev_stage = form.stage.copy()
+
+    def fall(self, vertical: FreeFall | Glide, t_next: float) -> None:
+        """One fall per distinct release time (units released together fall together); a unit at
+        the ground has touched down and leaves the formation."""
+        n, act = self.form.n_units, self.form.active
+        t_rels, which = np.unique(self.t_rel[:n], return_inverse=True)
+        fallen = np.array([vertical.fallen_m(max(0.0, t_next - tr)) for tr in t_rels])
+        self.alt[:n] = self.alt0[:n] - fallen[which]
+        landed = np.flatnonzero(act & (self.alt[:n] <= 0))
+        for k in landed:
+            self.touchdowns.append(Touchdown(int(k), t_next, complex(self.z[k])))
+        if landed.size:
+            self.alt[landed] = 0.0
+            self.form.remove_units(landed)
+
+    def result(self) -> RefSimResult:
+        n, rec = self.form.n_units, self.rec
+        return RefSimResult(
+            config=self.cfg,
+            t_s=np.asarray(rec["t"]),
+            z=np.asarray(rec["z"])[:, :n],
+            v=np.asarray(rec["v"])[:, :n],
+            u=np.asarray(rec["u"])[:, :n],
+            alt_m=np.asarray(rec["alt"])[:, :n],
+            stage=np.asarray(rec["stage"])[:, :n],
+            switches=self.switches,
+            touchdowns=self.touchdowns,
+            assignment=self.form.assignment.copy(),
+            area_of=self.area_of,
+            removed=self.removed,
+        )
