@@ -200,63 +200,90 @@ def inter_member(
     # F_i = z_i Σ_j g_ij − Σ_j g_ij z_j as a matrix product pays from about this many units (below,
     # its setup costs more than it saves: measured 35 against 20 µs at N = 12)
     product = known is None and n >= PRODUCT_MIN_N
-    if known is None:
-        zm = z - z.mean() if product else z  # about the mean, so the product form cancels little
-        xy = np.c_[zm.real, zm.imag] if product else None
-    else:
-        known = np.asarray(known, dtype=np.complex128)
-        if known.shape != (n, n):
-            raise ParameterError(f"known: expected shape ({n}, {n}), got {known.shape}")
-        mask = np.ones((n, n), bool) if known_mask is None else np.asarray(known_mask, bool).copy()
-        np.fill_diagonal(mask, False)
-        bad = mask & ~np.isfinite(known)
-        if bad.any():
-            i, j = np.argwhere(bad)[0]
-            raise ParameterError(f"known[{i}, {j}] is not finite; a peer position must be finite")
+    zm, xy = z, None
+    if product:
+        zm = z - z.mean()  # about the mean, so the product form cancels little
+        xy = np.c_[zm.real, zm.imag]
+    if known is not None:
+        known, mask = _known(known, known_mask, n)
     out = np.empty(n, dtype=np.complex128)
     # rows in blocks whose temporaries stay in cache and are reused: fresh N×N arrays cost more in
     # page faults than in arithmetic (measured 1.6× slower at N = 200)
     rows = max(1, _CHUNK_ELEMS // n)
-    dx, dy, r, g = (np.empty((min(rows, n), n)) for _ in range(4))
+    bufs = tuple(np.empty((min(rows, n), n)) for _ in range(4))
     for s in range(0, n, rows):
         e = min(n, s + rows)
-        bx, by, br, bg = dx[: e - s], dy[: e - s], r[: e - s], g[: e - s]
+        block = tuple(b[: e - s] for b in bufs)
         if known is None:
-            np.subtract(zm.real[s:e, None], zm.real[None, :], out=bx)
-            np.subtract(zm.imag[s:e, None], zm.imag[None, :], out=by)
+            np.subtract(zm.real[s:e, None], zm.real[None, :], out=block[0])
+            np.subtract(zm.imag[s:e, None], zm.imag[None, :], out=block[1])
         else:
             d = z[s:e, None] - np.where(mask[s:e], known[s:e], 0)
-            bx[...], by[...] = d.real, d.imag
-        np.multiply(bx, bx, out=br)
-        np.multiply(by, by, out=bg)
-        br += bg
-        np.sqrt(br, out=br)
-        # pairs that do not count get r = ∞, so g = 1/(r·gap²) = 0: self, unheard, out of range
-        br[np.arange(e - s), np.arange(s, e)] = np.inf
-        if mask is not None:
-            np.putmask(br, ~mask[s:e], np.inf)
-        if np.isfinite(d_c):
-            np.putmask(br, br >= d_c, np.inf)
-        coincident = br == 0
-        product_form = product
-        if coincident.any():  # i < j: +x for the lower index, −x for the higher
-            lower = np.arange(n)[None, :] > np.arange(s, e)[:, None]
-            bx = np.where(coincident, np.where(lower, 1.0, -1.0), bx)
-            by = np.where(coincident, 0.0, by)
-            np.putmask(br, coincident, 1.0)
-            product_form = False
-        np.subtract(br, d_0, out=bg)
-        np.maximum(bg, gap_min_m, out=bg)
-        bg *= bg
-        bg *= br
-        np.divide(k_m, bg, out=bg)
-        if product_form:
-            assert xy is not None
-            b = bg @ xy
-            out[s:e] = zm[s:e] * bg.sum(axis=1) - (b[:, 0] + 1j * b[:, 1])
-        else:
-            out[s:e] = np.einsum("ij,ij->i", bg, bx) + 1j * np.einsum("ij,ij->i", bg, by)
+            block[0][...], block[1][...] = d.real, d.imag
+        out[s:e] = _inter_member_rows(
+            block, s, None if mask is None else mask[s:e], k_m, d_0, d_c, gap_min_m,
+            zm[s:e] if product else None, xy,
+        )  # fmt: skip
     return out
+
+
+def _known(
+    known: np.ndarray, known_mask: np.ndarray | None, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """What each unit believes of the others, checked: finite wherever it counts."""
+    known = np.asarray(known, dtype=np.complex128)
+    if known.shape != (n, n):
+        raise ParameterError(f"known: expected shape ({n}, {n}), got {known.shape}")
+    mask = np.ones((n, n), bool) if known_mask is None else np.asarray(known_mask, bool).copy()
+    np.fill_diagonal(mask, False)
+    bad = mask & ~np.isfinite(known)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise ParameterError(f"known[{i}, {j}] is not finite; a peer position must be finite")
+    return known, mask
+
+
+def _inter_member_rows(
+    block: tuple[np.ndarray, ...],
+    s: int,
+    mask: np.ndarray | None,
+    k_m: float,
+    d_0: float,
+    d_c: float,
+    gap_min_m: float,
+    zm_rows: np.ndarray | None,
+    xy: np.ndarray | None,
+) -> np.ndarray:
+    """F̃_M for rows s..s+len of the pair block (bx, by = x and y of d_ij; br, bg scratch)."""
+    bx, by, br, bg = block
+    m, n = bx.shape
+    np.multiply(bx, bx, out=br)
+    np.multiply(by, by, out=bg)
+    br += bg
+    np.sqrt(br, out=br)
+    # pairs that do not count get r = ∞, so g = 1/(r·gap²) = 0: self, unheard, out of range
+    br[np.arange(m), np.arange(s, s + m)] = np.inf
+    if mask is not None:
+        np.putmask(br, ~mask, np.inf)
+    if np.isfinite(d_c):
+        np.putmask(br, br >= d_c, np.inf)
+    coincident = br == 0
+    if coincident.any():  # i < j: +x for the lower index, −x for the higher
+        lower = np.arange(n)[None, :] > np.arange(s, s + m)[:, None]
+        bx = np.where(coincident, np.where(lower, 1.0, -1.0), bx)
+        by = np.where(coincident, 0.0, by)
+        np.putmask(br, coincident, 1.0)
+        zm_rows = None  # the product form would not see the push apart
+    np.subtract(br, d_0, out=bg)
+    np.maximum(bg, gap_min_m, out=bg)
+    bg *= bg
+    bg *= br
+    np.divide(k_m, bg, out=bg)
+    if zm_rows is not None:
+        assert xy is not None
+        b = bg @ xy
+        return zm_rows * bg.sum(axis=1) - (b[:, 0] + 1j * b[:, 1])
+    return np.einsum("ij,ij->i", bg, bx) + 1j * np.einsum("ij,ij->i", bg, by)
 
 
 def _inter_member_kdtree(
