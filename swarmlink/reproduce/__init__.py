@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-CHAPTER_MODULES = ("ch3", "ch4", "ch5")
+CHAPTER_MODULES = ("ch3", "ch4", "ch4_flight", "ch5")
 
 
 @dataclass(frozen=True)

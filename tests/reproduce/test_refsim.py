@@ -11,7 +11,7 @@ from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import (
     FormationParams,
 )
-from swarmlink.reproduce import ch3, ch4
+from swarmlink.reproduce import ch3, ch4, ch4_flight
 from swarmlink.reproduce.refsim import FreeFall, Glide, PeerTable, Realism, RefSimConfig, simulate
 
 CIRCLE = Contour.appendix_i(2, 1, 0.0, 100)  # radius 100 m about 0
@@ -79,7 +79,7 @@ def test_sec_4_5_1_all_inside_at_touchdown_from_4500_m(realistic):
 
 
 def test_sec_4_5_4_shape_change_reforms_inside():
-    cfg = ch4.shape_transition()
+    cfg = ch4_flight.shape_transition()
     res = simulate(cfg)
     tri = cfg.events[0].contour
     assert metrics.inside_fraction(tri, res.final_z) == 1.0
@@ -91,7 +91,7 @@ def test_sec_4_5_4_shape_change_reforms_inside():
 
 @pytest.mark.parametrize("kind,n_final", [("add", 26), ("remove", 14)])
 def test_sec_4_5_5_redistributes_with_every_unit_inside(kind, n_final):
-    cfg = ch4.add_remove(kind)
+    cfg = ch4_flight.add_remove(kind)
     res = simulate(cfg)
     fz = res.final_z[~np.isnan(res.final_z)]
     assert fz.size == n_final
@@ -100,9 +100,9 @@ def test_sec_4_5_5_redistributes_with_every_unit_inside(kind, n_final):
 
 @pytest.mark.parametrize("case", ["a", "b"])
 def test_sec_4_4_3_no_unit_ever_inside_an_obstacle(case):
-    cfg, obstacles, target = ch4.obstacle_case(case)
+    cfg, obstacles, target = ch4_flight.obstacle_case(case)
     res = simulate(dataclasses.replace(cfg, record_every=1))
-    assert ch4.entered_obstacle(res, obstacles) == 0
+    assert ch4_flight.entered_obstacle(res, obstacles) == 0
     assert metrics.inside_fraction(target, res.z[-1]) == 1.0
 
 
