@@ -23,7 +23,7 @@ from swarmlink.adapters.can import encode
 from swarmlink.adapters.can.bus import open_bus
 from swarmlink.run.children import Child, python_module
 
-TARGET_FPS = 20_000  # the target across processes
+TARGET_FPS = 20_000  # the target across processes (README, Benchmarks)
 BITRATE_BPS = 1_000_000  # a classical CAN bus at 1 Mbit/s
 # Extended data frame, 8 bytes: SOF 1 + ID 11 + SRR 1 + IDE 1 + ID 18 + RTR 1 + r1 r0 2 + DLC 4
 # + data 64 + CRC 15 + delimiters/ACK/EOF 10 + intermission 3 = 131 bits before bit stuffing;

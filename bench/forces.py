@@ -3,7 +3,7 @@ steps per second at N = 10 000 with range-limited inter-member forces.
 
     python bench/forces.py
 
-Targets (foundation issue): ratio ≥ 100×; ≥ 10 steps/s at N = 10 000. The loop baseline is
+Targets (README, Benchmarks): ratio ≥ 100×; ≥ 10 steps/s at N = 10 000. The loop baseline is
 measured in the same run on a subset of units and scaled per unit, so both sides see the same
 machine load.
 """

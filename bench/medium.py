@@ -15,7 +15,7 @@ import numpy as np
 
 from swarmlink.laws.channel import ChannelParams, Medium
 
-TARGET_N100_S = 2e-3  # the target for one evaluation at N = 100
+TARGET_N100_S = 2e-3  # the target for one evaluation at N = 100 (README, Benchmarks)
 
 
 def best_of(fn, repeats: int) -> float:

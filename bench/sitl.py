@@ -3,7 +3,7 @@
     .venv/bin/python bench/sitl.py              # real-time factor and CPU share
     .venv/bin/python bench/sitl.py --envelope   # also the glider's measured figures (README)
 
-Targets (issue 4): free-running real-time factor >= 100×; CPU share at 1× real time <= 3% of a
+Targets (README, Benchmarks): free-running real-time factor >= 100×; CPU share at 1× real time <= 3% of a
 core. Both are printed beside the same quantity for bare JSBSim (the baseline), and as a ratio.
 """
 

@@ -1,4 +1,4 @@
-"""SPEC §4: the thesis' bounds for choosing weights and a release altitude, and where they fail.
+"""docs/theory.md §11–14: the thesis' bounds for choosing weights and a release altitude, and where they fail.
 
 Pure functions of the parameters. The time-of-convergence bound is given twice: as the thesis
 writes it (Lemma 4.3.4 with the fast root λ1) and corrected (the slow root). The thesis pairs the

@@ -1,7 +1,7 @@
 """The RF channel for N radios: positions and transmit powers in; RSS, CIR, delivery out.
 
 Pure numpy, vectorised over links, no I/O and no clock (the caller advances time with
-:meth:`Medium.advance`). The model is the thesis' (SPEC §6–7):
+:meth:`Medium.advance`). The model is the thesis' (docs/theory.md §20):
 
 * gain G_ij in dB = R_0 − 10η log10(d/d_0) + S_ij + F_ij(t) + g_tx,i + g_rx,j (5.2.1–5.2.2), with
   shadowing S static per link and reciprocal (S_ij = S_ji, §5.2.3), F a reciprocal AR(1) fading term;

@@ -2,7 +2,7 @@
 
 A contour is K points z_k (complex, metres, counter-clockwise, not repeating the first point).
 Contour integrals ∮ f(z)|dz| are sums Σ_k f(z_k) w_k with the trapezoidal arc weights
-``w_k = (|z_k − z_{k−1}| + |z_{k+1} − z_k|)/2`` — the thesis' |dz| (SPEC §1) shared between the two
+``w_k = (|z_k − z_{k−1}| + |z_{k+1} − z_k|)/2`` — the thesis' |dz| (docs/theory.md §3) shared between the two
 segments at a vertex, so unevenly spaced point lists (GeoJSON, CSV) integrate without bias.
 """
 
@@ -21,7 +21,7 @@ from swarmlink.errors import ContourError
 from swarmlink.laws.geo import LocalFrame
 
 #: Points closer than this fraction of the contour's diameter to the boundary count as inside, so
-#: the winding number is the same on both sides of a measure-zero line (SPEC §1, robust boundary).
+#: the winding number is the same on both sides of a measure-zero line (docs/theory.md §4).
 BOUNDARY_TOL_REL = 1e-9
 
 
@@ -171,7 +171,7 @@ class Contour:
 
     @cached_property
     def dz_abs(self) -> np.ndarray:
-        """|dz| = |z_k − z_{k−1}| (SPEC §1), one per point."""
+        """|dz| = |z_k − z_{k−1}| (docs/theory.md §3), one per point."""
         return np.abs(self.z - np.roll(self.z, 1))
 
     @cached_property

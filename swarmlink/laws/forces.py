@@ -1,4 +1,4 @@
-"""The artificial forces of SPEC §2 for all N units in one call: complex positions in, forces out.
+"""The artificial forces (docs/theory.md §6) for all N units in one call: complex positions in, forces out.
 
 Positions and velocities are complex (N,) arrays z = x + iy (metres, m/s); forces are complex (N,)
 in newtons. Nothing here does I/O or keeps state.

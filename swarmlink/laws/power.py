@@ -1,4 +1,4 @@
-"""Transmit-power control of thesis chapter 5 (SPEC §6–7): pure numpy, no I/O, no clocks.
+"""Transmit-power control of thesis chapter 5 (docs/theory.md §18–19): pure numpy, no I/O, no clocks.
 
 Two families share one interface, :class:`PowerLaw` (python-can style: the base class validates and
 clamps, a law fills in :meth:`PowerLaw._step`), and one registry by name, :data:`LAWS`:
@@ -83,7 +83,7 @@ def capacity_feasible(
     """Largest N of a feasible "limited capacity" network, (5.1.8) as printed.
 
     With §5.1.4's numbers this gives 6.472; the thesis prints 6.417, which divides η by G_max
-    alone instead of P_max·G_max (SPEC §6).
+    alone instead of P_max·G_max (docs/theory.md §18).
     """
     _positive(p_max=p_max, g_min=g_min, g_max=g_max, gamma_t=gamma_t)
     return 1.0 + (1 + gamma_t) / gamma_t * g_min / g_max - eta / (p_max * g_max)

@@ -1,4 +1,4 @@
-"""`swarmlink reproduce`: every run of SPEC §8 (and the chapter-5 rows) against the thesis' numbers.
+"""`swarmlink reproduce`: every chapter 3–5 run of the thesis against the thesis' numbers.
 
 A run is a function registered with :func:`run`; it gets a directory for its pictures and returns a
 :class:`Result`. Runs live in chapter modules (``ch3``, ``ch4``, ``ch5``); the report writer only

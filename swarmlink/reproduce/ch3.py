@@ -1,4 +1,4 @@
-"""Chapter 3 runs (SPEC §8): the single-stage controller in the planar point-mass world.
+"""Chapter 3 runs (docs/theory.md §16): the single-stage controller in the planar point-mass world.
 
 The thesis leaves the mass, the time step and the start positions of chapter 3 unstated. Fixed
 here: m = 1 kg, dt = 0.05 s, starts as written in each builder. Step counts therefore compare to

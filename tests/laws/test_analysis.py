@@ -1,4 +1,4 @@
-"""SPEC §4 bounds against closed forms, the exact ODE, and the thesis' numbers."""
+"""The bounds of docs/theory.md §11–14 against closed forms, the exact ODE, and the thesis' numbers."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Every force of SPEC §2, vectorised, against a brute-force double loop over units and contour points."""
+"""Every force (docs/theory.md §6), vectorised, against a brute-force double loop over units and contour points."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""`swarmlink reproduce`: every SPEC §8 row is registered, and a run writes its report row and PNG."""
+"""`swarmlink reproduce`: every thesis run of chapters 3–4 is registered, and a run writes its report row and PNG."""
 
 from pathlib import Path
 
@@ -7,7 +7,7 @@ import pytest
 from swarmlink.cli import main
 from swarmlink.reproduce import load_runs
 
-SPEC_8_ROWS = [
+THESIS_RUNS = [
     "fig3.3-3.5",
     "fig3.8-3.9",
     "fig3.10-3.12",
@@ -24,7 +24,7 @@ SPEC_8_ROWS = [
 
 def test_every_spec_8_row_is_registered():
     runs = load_runs()
-    missing = [r for r in SPEC_8_ROWS if r not in runs]
+    missing = [r for r in THESIS_RUNS if r not in runs]
     assert not missing
 
 
@@ -61,5 +61,5 @@ def test_unknown_run_is_a_clear_error(tmp_path: Path, capsys):
 def test_full_reproduce_lists_every_row(tmp_path: Path):
     assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
     report = (tmp_path / "report.md").read_text()
-    for name in SPEC_8_ROWS:
+    for name in THESIS_RUNS:
         assert f"### {name} " in report

@@ -205,7 +205,7 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
     # the radio layer's figures come from the radio host's counters; the same 12 radios listening
     # for the same ~284 sim s spend the same energy (RX current dominates), 5 % for the run length
     assert m["radio_energy_mJ"] == pytest.approx(fast["metrics"]["radio_energy_mJ"], rel=0.05)
-    # Same scenario and seed: the touchdowns' hex ratio within the issue's 20 %. The gliders land
+    # Same scenario and seed: the touchdowns' hex ratio within 20 % (process timing changes the formation a little). The gliders land
     # on their frozen reference points (the SITL's final glide; 96 fast-mode touchdowns over seeds
     # 1–8 were 1.0–7.9 m from them), so the touchdowns' hex ratio follows the references' (the
     # difference had sd 0.009 over those seeds) and sitl differs from fast mode only by the

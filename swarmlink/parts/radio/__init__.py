@@ -1,4 +1,4 @@
-"""Emulated MicaZ (CC2420) radio firmware and RF medium on a CAN bus (see the radio issue).
+"""Emulated MicaZ (CC2420) radio firmware and RF medium on a CAN bus (docs/theory.md §18–23).
 
 * ``cc2420``  — the radio at register level: PA_LEVEL table, RSSI/LQI registers, energy in mJ;
 * ``medium``  — the RF channel, pure numpy: positions and powers in, RSS/CIR/delivery out;

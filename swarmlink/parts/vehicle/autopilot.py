@@ -1,6 +1,6 @@
 """The glider's inner loops and guidance: pure (state and sim time in, surface commands out).
 
-Loops, outermost first (DESIGN "Fixed-wing reality"):
+Loops, outermost first (docs/theory.md §17, the reference point it tracks):
 
 * guidance -> (bank, airspeed) or (bank, pitch):
   (a) velocity setpoint: track the commanded ground course; fly the commanded speed clamped to the
@@ -278,7 +278,7 @@ class Autopilot:
 
     envelope: Envelope
     gains: Gains = field(default_factory=Gains)
-    setpoint_timeout_s: float = 1.0  # issue 4: no setpoint for more than 1 s -> failsafe
+    setpoint_timeout_s: float = 1.0  # no setpoint for more than 1 s -> failsafe
     orbit_radius_m: float = 30.0  # position setpoints without a radius, and the failsafe orbit
     guided_airspeed_m_s: float | None = None  # MAV_CMD_DO_CHANGE_SPEED; None: cruise (best glide)
 
