@@ -105,8 +105,11 @@ class FastSwarm:
         for k, v in enumerate(self.vehicles):
             if k not in self.dead:
                 v.close()
-        for loop in (*self.agents, self.radio, self.hub, self.recorder):
-            loop.close()
+        for a in self.agents:
+            a.close()
+        self.radio.close()
+        self.hub.close()
+        self.recorder.close()
 
 
 def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:

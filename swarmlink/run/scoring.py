@@ -87,12 +87,15 @@ def outcome(
     m["stage_switch_t_s"], m["stage_switch_alt_m"] = _r(switch[0], 3), _r(switch[1], 3)
     m["release_altitude_bound_m"] = _r(release_altitude_bound_m(scn), 3)
     m["duration_s"] = _r(duration_s, 3)
-    if hub is None:
-        hub = HubCounters(np.zeros((scn.n_units,) * 2, np.int64), np.zeros((scn.n_units,) * 2, np.int64))
+    if hub is None:  # its process died unrecorded: no counts, a delivery ratio of null
+        none = np.zeros((scn.n_units, scn.n_units), np.int64)
+        hub = HubCounters(none, none)
     m["packet_delivery_ratio"] = _r(hub.packet_delivery_ratio)
     m["packets_delivered"], m["packets_dropped"] = int(hub.delivered.sum()), int(hub.dropped.sum())
     m["radio_energy_mJ"] = _r(float(rec.can_log.energy_mJ.sum()), 3)
-    result = {"scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()}
+    result: dict[str, Any] = {
+        "scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()
+    }
     if interrupted:
         result["interrupted_at_s"] = _r(duration_s, 3)
     return result
@@ -105,7 +108,8 @@ def _units(
     of every unit deployed."""
     frame, z0, assignment = scn.origin, scn.release_positions(), scn.assignment()
     contours = scn.contours()
-    units, deployed = [], []
+    units: list[dict[str, Any]] = []
+    deployed: list[tuple[int, complex]] = []
     for k, w in enumerate(rec.watch):
         rel_lat, rel_lon, _ = frame.to_geodetic(z0[k].real, z0[k].imag, 0.0)
         entry: dict[str, Any] = {

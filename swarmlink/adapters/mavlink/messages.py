@@ -77,7 +77,7 @@ class GlobalPosition:
     heading_deg: float | None = None  # None: not known
 
     @classmethod
-    def from_mavlink(cls, msg: M.MAVLink_global_position_int_message) -> GlobalPosition:
+    def from_mavlink(cls, msg: mavlink.MAVLink_global_position_int_message) -> GlobalPosition:
         return cls(
             int(msg.time_boot_ms),
             msg.lat * 1e-7,
@@ -90,9 +90,9 @@ class GlobalPosition:
             None if msg.hdg == UINT16_UNKNOWN else msg.hdg / 100.0,
         )
 
-    def to_mavlink(self) -> M.MAVLink_global_position_int_message:
+    def to_mavlink(self) -> mavlink.MAVLink_global_position_int_message:
         hdg = UINT16_UNKNOWN if self.heading_deg is None else round(self.heading_deg * 100) % 36000
-        return M.MAVLink_global_position_int_message(
+        return mavlink.MAVLink_global_position_int_message(
             self.time_boot_ms,
             e7(self.lat_deg),
             e7(self.lon_deg),
@@ -143,7 +143,7 @@ class PositionTarget:
         return -90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0
 
     @classmethod
-    def from_mavlink(cls, msg: M.MAVLink_message) -> PositionTarget:
+    def from_mavlink(cls, msg: mavlink.MAVLink_message) -> PositionTarget:
         """From either message (they share their position fields)."""
         return cls(
             msg.lat_int * 1e-7,
@@ -165,13 +165,13 @@ class PositionTarget:
 
     def to_setpoint(
         self, target_system: int, target_component: int = 1
-    ) -> M.MAVLink_set_position_target_global_int_message:
-        return M.MAVLink_set_position_target_global_int_message(
+    ) -> mavlink.MAVLink_set_position_target_global_int_message:
+        return mavlink.MAVLink_set_position_target_global_int_message(
             self.time_boot_ms, target_system, target_component, *self._fields()
         )
 
-    def to_report(self) -> M.MAVLink_position_target_global_int_message:
-        return M.MAVLink_position_target_global_int_message(self.time_boot_ms, *self._fields())
+    def to_report(self) -> mavlink.MAVLink_position_target_global_int_message:
+        return mavlink.MAVLink_position_target_global_int_message(self.time_boot_ms, *self._fields())
 
 
 def quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float = 0.0) -> list[float]:
@@ -209,7 +209,7 @@ class AttitudeTarget:
         return cls((w, x, y, z), ATTITUDE_ONLY, time_boot_ms)
 
     @classmethod
-    def from_mavlink(cls, msg: M.MAVLink_set_attitude_target_message) -> AttitudeTarget:
+    def from_mavlink(cls, msg: mavlink.MAVLink_set_attitude_target_message) -> AttitudeTarget:
         w, x, y, z = (float(v) for v in msg.q)
         return cls((w, x, y, z), int(msg.type_mask), int(msg.time_boot_ms))
 
@@ -227,8 +227,8 @@ class AttitudeTarget:
 
     def to_mavlink(
         self, target_system: int, target_component: int = 1
-    ) -> M.MAVLink_set_attitude_target_message:
-        return M.MAVLink_set_attitude_target_message(
+    ) -> mavlink.MAVLink_set_attitude_target_message:
+        return mavlink.MAVLink_set_attitude_target_message(
             self.time_boot_ms, target_system, target_component, self.type_mask, list(self.q),
             0, 0, 0, 0,
         )  # fmt: skip
@@ -236,15 +236,15 @@ class AttitudeTarget:
 
 def command_long(
     target_system: int, target_component: int, command: int, *params: float
-) -> M.MAVLink_command_long_message:
+) -> mavlink.MAVLink_command_long_message:
     """COMMAND_LONG with up to seven params (the rest 0), confirmation 0."""
     if len(params) > 7:
         raise ProtocolError(f"COMMAND_LONG {command}: at most 7 params, got {len(params)}")
     p = [float(v) for v in params] + [0.0] * (7 - len(params))
-    return M.MAVLink_command_long_message(target_system, target_component, command, 0, *p)
+    return mavlink.MAVLink_command_long_message(target_system, target_component, command, 0, *p)
 
 
-def sim_step(t_s: float, target_system: int) -> M.MAVLink_command_long_message:
+def sim_step(t_s: float, target_system: int) -> mavlink.MAVLink_command_long_message:
     """The lock-step command: run the simulation of ``target_system`` to sim time ``t_s``."""
     return command_long(target_system, M.MAV_COMP_ID_AUTOPILOT1, MAV_CMD_SIM_STEP, t_s)
 

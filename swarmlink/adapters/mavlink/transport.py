@@ -82,7 +82,7 @@ class Transport(ABC):
     def drain(self, limit: int) -> list[tuple[bytes, Address]]:
         """Up to ``limit`` datagrams that are waiting now, oldest first (a cap, so that a flood
         cannot starve the loop that reads them)."""
-        out = []
+        out: list[tuple[bytes, Address]] = []
         while len(out) < limit and (item := self.recv(0.0)) is not None:
             out.append(item)
         return out

@@ -120,7 +120,7 @@ class AgentEndpoint:
                 events.append(event)
         return events
 
-    def _peer_event(self, unit: int, msg: M.MAVLink_message) -> SwarmEvent | None:
+    def _peer_event(self, unit: int, msg: mavlink.MAVLink_message) -> SwarmEvent | None:
         """What a peer's message says; None for what we do not use, or cannot (counted)."""
         kind, ours = msg.get_type(), msg.get_srcComponent() == COMP_AGENT
         event: SwarmEvent | None = None
@@ -181,7 +181,7 @@ class AgentEndpoint:
     def heartbeat(self, stage: int) -> bytes:
         """HEARTBEAT as an onboard controller; ``custom_mode`` is the formation stage."""
         return self.encoder.pack(
-            M.MAVLink_heartbeat_message(
+            mavlink.MAVLink_heartbeat_message(
                 M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, int(stage),
                 M.MAV_STATE_ACTIVE, 3,
             )

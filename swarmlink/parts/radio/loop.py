@@ -31,6 +31,8 @@ class Endpoint(Protocol):
     frames addressed to it or to every node (:func:`swarmlink.adapters.can.addressee`); one without (the
     medium) sees every frame."""
 
+    bad_frame_count: int  # frames it could not use
+
     def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]: ...
 
     def tick(self, now_s: float) -> list[can.Message]: ...

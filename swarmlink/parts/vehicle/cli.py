@@ -92,7 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def build() -> tuple[VehicleLoop, dict[str, object]]:
         loop = make_loop(args)
-        host, port = loop.transport.local_address  # type: ignore[misc]
+        assert isinstance(loop.transport, UdpTransport)
+        host, port = loop.transport.local_address
         return loop, {"sysid": loop.node.endpoint.system_id, "udp": f"{host}:{port}"}
 
     def done(loop: VehicleLoop) -> bool:
