@@ -1,4 +1,5 @@
-"""Every force (docs/theory.md §6), vectorised, against a brute-force double loop over units and contour points."""
+"""Every force (docs/theory.md §6), vectorised, against a brute-force double loop over units and
+contour points."""
 
 import math
 

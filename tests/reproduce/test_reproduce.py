@@ -1,4 +1,5 @@
-"""`swarmlink reproduce`: every thesis run of chapters 3–4 is registered, and a run writes its report row and PNG."""
+"""`swarmlink reproduce`: every thesis run of chapters 3–4 is registered, and a run writes its report
+row and PNG."""
 
 from pathlib import Path
 

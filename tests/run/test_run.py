@@ -205,12 +205,11 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
     # the radio layer's figures come from the radio host's counters; the same 12 radios listening
     # for the same ~284 sim s spend the same energy (RX current dominates), 5 % for the run length
     assert m["radio_energy_mJ"] == pytest.approx(fast["metrics"]["radio_energy_mJ"], rel=0.05)
-    # Same scenario and seed: the touchdowns' hex ratio within 20 % (process timing changes the formation a little). The gliders land
-    # on their frozen reference points (the SITL's final glide; 96 fast-mode touchdowns over seeds
-    # 1–8 were 1.0–7.9 m from them), so the touchdowns' hex ratio follows the references' (the
-    # difference had sd 0.009 over those seeds) and sitl differs from fast mode only by the
-    # formation the controllers built. That is checked too, also at 20 % (measured before the final
-    # glide: 0.790 vs 0.767).
+    # Same scenario and seed: the touchdowns' hex ratio within 20 % (process timing changes the
+    # formation a little). The gliders land on their frozen reference points (the SITL's final
+    # glide: the README gives how close, over seeds 1–8), so the touchdowns' hex ratio follows the
+    # references' and sitl differs from fast mode only by the formation the controllers built.
+    # That is checked too, also at 20 %.
     fast_ref, sitl_ref = _reference_hex(fast_dir), _reference_hex(tmp_path)
     assert abs(sitl_ref - fast_ref) <= 0.2 * fast_ref, (sitl_ref, fast_ref)
     fast_hex = fast["metrics"]["hex_ratio"]
@@ -283,3 +282,29 @@ def test_a_hub_that_died_unrecorded_reads_as_unknown_delivery(tmp_path: Path, sm
     result = outcome(scn, rec, HubCounters.read(tmp_path / "hub.json", 2), 10.0, [0, 1])
     assert result["metrics"]["packet_delivery_ratio"] is None
     assert result["metrics"]["packets_delivered"] == 0
+
+
+def test_fast_mode_polls_the_loops_the_processes_serve(tmp_path: Path, small_scenario):
+    """The same loop classes as sitl mode's processes, over in-memory links and one step clock."""
+    from swarmlink.adapters.can.bus import MemoryBus
+    from swarmlink.adapters.mavlink.transport import MemoryTransport
+    from swarmlink.parts.agent.loop import AgentLoop
+    from swarmlink.parts.clock import FollowClock, StepClock
+    from swarmlink.parts.hub.loop import HubLoop
+    from swarmlink.parts.radio.loop import RadioLoop
+    from swarmlink.parts.vehicle.loop import VehicleLoop
+    from swarmlink.run.recording import StreamRecorder
+
+    rec = Recorder(tmp_path, small_scenario(units="2"))
+    swarm = FastSwarm(small_scenario(units="2"), rec)
+    try:
+        assert all(type(v) is VehicleLoop and isinstance(v.transport, MemoryTransport)
+                   for v in swarm.vehicles)
+        assert all(type(a) is AgentLoop and isinstance(a.clock, FollowClock)
+                   and a.clock.base is swarm.clock for a in swarm.agents)
+        assert type(swarm.hub) is HubLoop and isinstance(swarm.hub.bus, MemoryBus)
+        assert type(swarm.radio) is RadioLoop and swarm.radio.clock is swarm.clock
+        assert type(swarm.recorder) is StreamRecorder and isinstance(swarm.clock, StepClock)
+    finally:
+        swarm.close()
+        rec.close()

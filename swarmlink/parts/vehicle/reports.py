@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 
 from swarmlink.adapters.mavlink.codec import mavlink
-from swarmlink.adapters.mavlink.messages import GlobalPosition, boot_ms
+from swarmlink.adapters.mavlink.messages import GlobalPosition, boot_ms, e7
 from swarmlink.errors import ParameterError
 from swarmlink.parts.vehicle.autopilot import AircraftState, Mode
 
@@ -115,7 +115,7 @@ class Reports:
     def _home_position(self, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
         lat, lon, alt = self.home
         return mavlink.MAVLink_home_position_message(
-            round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
+            e7(lat), e7(lon), round(alt * 1000.0),
             0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(tm.time_s * 1e6),
         )  # fmt: skip
 
