@@ -120,10 +120,6 @@ class FollowClock:
         self._heard: tuple[float, float] | None = None  # (their t, our base t) of the latest news
         self._last = 0.0
 
-    @property
-    def started(self) -> bool:
-        return self._heard is not None
-
     def heard(self, t_s: float) -> None:
         """The other side says it is ``t_s`` now; a repeat of the last report changes nothing."""
         if self._heard is None or self._heard[0] != t_s:

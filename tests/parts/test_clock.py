@@ -1,4 +1,5 @@
-"""The clock interface: wall clock × speedup, and the externally advanced lock-step clock."""
+"""The clock interface: wall clock × speedup, the externally advanced lock-step clock, and the
+clock that follows another process's reported time."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import threading
 import pytest
 
 from swarmlink.errors import ParameterError
-from swarmlink.parts.clock import Clock, StepClock, WallClock
+from swarmlink.parts.clock import Clock, FollowClock, StepClock, WallClock
 from swarmlink.parts.vehicle.airframe import InitialState
 from swarmlink.parts.vehicle.node import make_node
 
@@ -23,9 +24,29 @@ class FakeMonotonic:
         return self.t
 
 
-def test_both_clocks_satisfy_the_protocol() -> None:
+def test_every_clock_satisfies_the_protocol() -> None:
     assert isinstance(WallClock(), Clock)
     assert isinstance(StepClock(), Clock)
+    assert isinstance(FollowClock(StepClock()), Clock)
+
+
+def test_follow_clock_runs_on_between_reports_and_never_goes_back() -> None:
+    mono = FakeMonotonic()
+    base = WallClock(speedup=3.0, monotonic=mono)
+    clock = FollowClock(base)
+    assert clock.now_s() == 0.0 and clock.real_s_until(1.0) == math.inf  # nothing heard yet
+    mono.t += 10.0
+    clock.heard(100.0)  # the vehicle says t = 100 s
+    assert clock.now_s() == 100.0
+    mono.t += 0.5  # half a real second of silence at ×3
+    assert clock.now_s() == pytest.approx(101.5)
+    assert clock.real_s_until(103.0) == pytest.approx(0.5)
+    clock.heard(100.0)  # a repeat of the last report re-anchors nothing
+    assert clock.now_s() == pytest.approx(101.5)
+    clock.heard(100.9)  # a report older than the run-on (the vehicle is behind): never back
+    assert clock.now_s() == pytest.approx(101.5)
+    mono.t += 1.0
+    assert clock.now_s() == pytest.approx(103.9)  # on from the new report
 
 
 def test_wall_clock_runs_at_speedup() -> None:
