@@ -66,7 +66,8 @@ class StopFlag:
 
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
-            signal.signal(sig, old)  # type: ignore[arg-type]
+            if old is not None:  # None: a handler not set from Python, nothing to restore
+                signal.signal(sig, old)  # type: ignore[arg-type]
 
 
 def serve(loop: Loop, stop: Callable[[], bool], max_wait_s: float = MAX_WAIT_S) -> None:
