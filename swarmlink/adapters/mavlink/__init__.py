@@ -1,8 +1,8 @@
-"""MAVLink 2 adapters that are not vehicle-specific: a never-raising datagram codec and transports.
+"""MAVLink 2 adapters that are not vehicle-specific: a never-raising codec, typed messages, transports.
 
 ``codec`` turns datagrams from one peer into pymavlink messages (counting what it rejects) and packs
-messages with a sequence number; ``transport`` moves datagrams over UDP or an in-memory hub behind
-one small interface. Fast mode needs neither transport: it hands bytes to the sans-I/O endpoints.
+messages with a sequence number; ``messages`` gives them SI units in the field names; ``transport``
+moves datagrams over UDP (sitl mode) or an in-memory hub (fast mode) behind one small interface.
 """
 
 from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink

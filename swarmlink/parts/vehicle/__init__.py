@@ -1,6 +1,7 @@
 """JSBSim glider SITL that speaks MAVLink 2 as an autopilot does (``swarmlink-sitl``).
 
-Layers, inside out: ``autopilot`` (pure guidance and inner loops), ``vehicle`` (sans-I/O MAVLink
-face), ``fdm`` (JSBSim wrapper that calls the autopilot), ``node`` (glider + face + clock, no
-sockets), ``cli`` (the UDP process), ``launch`` (start one as a child process).
+Inside out: ``autopilot`` (pure guidance and inner loops), ``airframe`` (release state and the
+measured envelope, no JSBSim), ``fdm`` (the JSBSim wrapper that calls the autopilot), ``endpoint``
+and ``reports`` (the sans-I/O MAVLink face), ``node`` (glider + face + clock, no socket), ``loop``
+(its I/O loop, both modes), ``cli`` (the UDP process).
 """
