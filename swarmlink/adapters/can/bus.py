@@ -70,6 +70,12 @@ def shutdown(bus: can.BusABC) -> None:
     try:
         bus.shutdown()
     except TRANSPORT_ERRORS:
+        # python-can-remote closes its socket only on the server's close frame, which a dead
+        # server never sends: close it here, or every lost bus leaks a descriptor
+        ws = getattr(getattr(bus, "remote_protocol", None), "_ws", None)
+        sock = getattr(ws, "socket", None)
+        if sock is not None:
+            sock.close()
         can.BusABC.shutdown(bus)  # mark it shut, or its __del__ retries on the dead socket
 
 
