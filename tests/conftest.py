@@ -1,25 +1,23 @@
-"""Helpers every layer's tests share: scenario texts, MAVLink datagrams, real child processes and a
-pymavlink ground station. Each starts real components on 127.0.0.1 and cleans up after itself."""
+"""Helpers every layer's tests share: scenario texts and MAVLink datagrams. Real processes, buses,
+SITLs and ground stations come from swarmlink's own pytest plugin (docs/testing.md)."""
 
 from __future__ import annotations
 
 import re
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from importlib import resources
-from pathlib import Path
 
+import can
 import pytest
-from pymavlink import mavutil
 
 from swarmlink import scenario
+from swarmlink.adapters.can import MEDIUM_NODE_ID, encode
 from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
-from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP, GlobalPosition
+from swarmlink.adapters.mavlink.messages import GlobalPosition
 from swarmlink.laws.geo import LocalFrame
-from swarmlink.run.children import Child, python_module
 
 M = mavlink
-WAIT_S = 20.0  # generous real-time bound for a loaded 2-core machine; never asserted as a speed
+pytest_plugins = ["pytester"]  # the plugin's own tests run pytest on test files of a user's
 DEFAULT_TOML = resources.files("swarmlink").joinpath("data/default_scenario.toml").read_text()
 DEFAULT_FRAME = scenario.default().origin
 
@@ -64,6 +62,19 @@ def position_datagram() -> Callable[..., bytes]:
     return make
 
 
+# --- CAN -------------------------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def rssi_frame() -> Callable[..., can.Message]:
+    """The medium's RADIO_RSSI verdict on ``tx``'s data packet at ``rx``."""
+
+    def make(tx: int, rx: int, delivered: bool = True, rssi_dbm: float = -70.0) -> can.Message:
+        return encode("RADIO_RSSI", MEDIUM_NODE_ID, receiver=rx, transmitter=tx, seq=1,
+                      kind="data", delivered="delivered" if delivered else "lost", lqi=100,
+                      rssi_dbm=rssi_dbm, cir_db=10.0)
+
+    return make
+
+
 @pytest.fixture(scope="session")
 def parse_datagrams() -> Callable[[list[bytes]], list]:
     """Every message of some datagrams, through one parser as a peer would read them."""
@@ -73,105 +84,3 @@ def parse_datagrams() -> Callable[[list[bytes]], list]:
         return [m for d in datagrams for m in p.feed(d)]
 
     return parse
-
-
-class GroundStation:
-    """pymavlink as a ground station on a SITL (``udpout``, hello first, MAVProxy's ids)."""
-
-    def __init__(self, port: int, source_system: int = 255, source_component: int = 190):
-        self.conn = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=source_system,
-            source_component=source_component, dialect="common",
-        )  # fmt: skip
-        self.hello()
-
-    def hello(self) -> None:
-        self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-
-    def wait_for(self, kind: str, cond: Callable = lambda m: True, timeout_s: float = WAIT_S,
-                 resend: Callable[[], None] | None = None) -> M.MAVLink_message:
-        """The next ``kind`` message that satisfies ``cond``; ``resend`` repeats the request every
-        0.5 s, as the MAVLink command protocol does when a datagram is lost."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            msg = self.conn.recv_match(type=kind, blocking=True, timeout=0.5)
-            if msg is not None and cond(msg):
-                return msg
-            if resend is not None:
-                resend()
-            self.hello()
-        raise AssertionError(f"no {kind} within {timeout_s} s")
-
-    def command(self, cmd: int, *params: float, target: int = 1) -> M.MAVLink_message:
-        """COMMAND_LONG until its COMMAND_ACK comes back."""
-        p = [*params, *[0.0] * (7 - len(params))]
-
-        def send() -> None:
-            self.conn.mav.command_long_send(target, 1, cmd, 0, *p)
-
-        send()
-        return self.wait_for("COMMAND_ACK", lambda m: m.command == cmd, resend=send)
-
-    def step_to(self, t_s: float, target: int = 1) -> list:
-        """Lock-step the SITL to ``t_s``: SIM_STEP until its ACK; everything received meanwhile."""
-        seen: list = []
-        end = time.monotonic() + WAIT_S
-        while time.monotonic() < end:
-            self.conn.mav.command_long_send(target, 1, MAV_CMD_SIM_STEP, 0, t_s, 0, 0, 0, 0, 0, 0)
-            stop = time.monotonic() + 0.5
-            while time.monotonic() < stop:
-                m = self.conn.recv_match(blocking=True, timeout=0.1)
-                if m is None:
-                    continue
-                seen.append(m)
-                if m.get_type() == "COMMAND_ACK" and m.command == MAV_CMD_SIM_STEP:
-                    assert m.result == M.MAV_RESULT_ACCEPTED
-                    return seen
-        raise AssertionError(f"no ACK for SIM_STEP({t_s})")
-
-    def close(self) -> None:
-        self.conn.close()
-
-
-@pytest.fixture(scope="session")
-def ground_station() -> type[GroundStation]:
-    return GroundStation
-
-
-# --- child processes -------------------------------------------------------------------------------
-class Children:
-    """Real child processes, each up once its ready line is read; all stopped at teardown."""
-
-    def __init__(self, log_dir: Path):
-        self.log_dir, self.started = log_dir, []
-
-    def start(self, name: str, argv: list[str]) -> Child:
-        child = Child(name, argv, self.log_dir / f"{name}-{len(self.started)}.log")
-        self.started.append(child)
-        return child
-
-    def sitl(self, *args: object) -> Child:
-        """``swarmlink-sitl`` with these arguments."""
-        return self.start("sitl", python_module("swarmlink.parts.vehicle", *args))
-
-    def radio(self, *args: object) -> Child:
-        """``swarmlink-radio`` with these arguments."""
-        return self.start("radio", python_module("swarmlink.parts.radio", *args))
-
-    def stop_all(self) -> None:
-        for c in reversed(self.started):
-            c.stop()
-
-
-@pytest.fixture
-def children(tmp_path: Path) -> Iterator[Children]:
-    kids = Children(tmp_path)
-    yield kids
-    kids.stop_all()
-
-
-@pytest.fixture(scope="module")
-def module_children(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Children]:
-    kids = Children(tmp_path_factory.mktemp("children"))
-    yield kids
-    kids.stop_all()

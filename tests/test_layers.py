@@ -22,10 +22,14 @@ MAY_IMPORT = {
     "parts": ("laws", "adapters", "scenario"),
     "reproduce": ("laws", "adapters", "scenario", "parts"),
     "run": ("laws", "adapters", "scenario", "parts", "reproduce"),
+    "testing": ("laws", "adapters", "scenario", "parts", "reproduce", "run"),
 }
 PARTS = ("vehicle", "radio", "agent", "hub")  # each meets the others only over MAVLink or CAN
 SHARED_BY_PARTS = ("clock", "daemon")  # swarmlink.parts.clock and .daemon: every part's loop
 LATE_IMPORTS_ALLOWED = {"pandas"}  # optional (the [parquet] extra), imported where it is needed
+#: the pytest plugin is imported at every pytest start where swarmlink is installed: its fixtures
+#: import the components they start when first used
+LATE_IMPORTS_IN = {"swarmlink/testing/plugin.py"}
 
 
 def _module(path: Path) -> str:
@@ -98,6 +102,7 @@ def test_no_import_hides_inside_a_function():
     """A function-level import of our own modules would hide a cycle; a late third-party import
     is only for an optional dependency, named here with its reason."""
     late = [(f"{p.relative_to(ROOT.parent)}:{line}", name) for p in SOURCES
+            if str(p.relative_to(ROOT.parent)) not in LATE_IMPORTS_IN
             for name, line, inner in _imports(p) if inner]
     assert [x for x in late if x[1].split(".")[0] not in LATE_IMPORTS_ALLOWED] == []
 

@@ -15,29 +15,19 @@ from swarmlink.parts.agent.loop import AgentLoop
 from swarmlink.parts.agent.node import Agent
 from swarmlink.parts.clock import FollowClock, StepClock, WallClock
 from swarmlink.run.build import release_states
+from swarmlink.testing.mavlink import WAIT_S
 
 SCN = scenario.default().with_overrides(units=2)
-WAIT_S = 20.0  # real-time bound on a loaded machine; never asserted as a speed
 
 
-def _sitl_at_release(children):
-    st = release_states(SCN)[0]
-    return children.sitl("--port", 0, "--lockstep", "--lat", st.lat_deg, "--lon", st.lon_deg,
-                         "--alt-m", st.alt_m, "--terrain-alt-m", st.terrain_alt_m,
-                         "--heading-deg", st.heading_deg, "--airspeed-m-s", st.airspeed_m_s)
-
-
-def test_the_loop_ticks_on_its_vehicles_time_then_holds_when_it_falls_silent(
-    children, ground_station
-):
-    sitl = _sitl_at_release(children)
-    port = sitl.ready.address("udp")[1]
+def test_the_loop_ticks_on_its_vehicles_time_then_holds_when_it_falls_silent(swarmlink_sitl):
+    sitl = swarmlink_sitl(lockstep=True, release=release_states(SCN)[0])
+    port, gcs = sitl.address[1], sitl.station
     records: list[TickRecord] = []
     base = WallClock(1.0)
     loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), UdpTransport(),
                      ("127.0.0.1", port), UdpTransport(), None, None, FollowClock(base),
                      records.append)
-    gcs = ground_station(port)
     try:
         end = time.monotonic() + WAIT_S
         while not loop.agent.endpoint.vehicle_parser.accepted and time.monotonic() < end:
@@ -66,7 +56,6 @@ def test_the_loop_ticks_on_its_vehicles_time_then_holds_when_it_falls_silent(
         kinds = [r.setpoint for r in records if r.t_s > t_last]
         assert SetpointKind.HOLD in kinds and kinds[-1] == SetpointKind.NONE
     finally:
-        gcs.close()
         loop.close()
 
 

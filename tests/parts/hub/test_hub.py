@@ -6,23 +6,18 @@ import pytest
 from can import Message
 
 from swarmlink import scenario
-from swarmlink.adapters.can import MEDIUM_NODE_ID, encode
+from swarmlink.adapters.can import encode
 from swarmlink.parts.hub.relay import HubConfig, SwarmHub
 
 FRAME = scenario.default().origin
 
 
-def rssi(tx: int, rx: int, delivered: bool):
-    return encode("RADIO_RSSI", MEDIUM_NODE_ID, receiver=rx, transmitter=tx, seq=1, kind="data",
-                  delivered="delivered" if delivered else "lost", lqi=100, rssi_dbm=-70.0, cir_db=10.0)
-
-
-def test_hub_relays_only_over_links_the_medium_delivered(position_datagram):
+def test_hub_relays_only_over_links_the_medium_delivered(position_datagram, rssi_frame):
     hub = SwarmHub(HubConfig(n_units=3, frame=FRAME))
     pkt = position_datagram(1, 0, 0)
     assert hub.on_datagram(0, pkt, 0.0) == []  # no RSSI verdict yet: no link
-    hub.on_can(rssi(1, 2, True), 1.0)
-    hub.on_can(rssi(1, 3, False), 1.0)
+    hub.on_can(rssi_frame(1, 2, True), 1.0)
+    hub.on_can(rssi_frame(1, 3, False), 1.0)
     assert [d for d, _ in hub.on_datagram(0, pkt, 1.5)] == [1]
     assert [d for d, _ in hub.on_datagram(0, pkt, 5.0)] == []  # the verdict is older than 3 s
     assert hub.delivered[0, 1] == 1 and hub.dropped[0, 2] == 3 and hub.dropped[0, 1] == 2

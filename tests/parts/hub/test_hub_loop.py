@@ -6,7 +6,6 @@ from __future__ import annotations
 import time
 
 from swarmlink import scenario
-from swarmlink.adapters.can import MEDIUM_NODE_ID, encode
 from swarmlink.adapters.can.bus import MemoryCanNetwork
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.clock import StepClock
@@ -16,17 +15,12 @@ from swarmlink.parts.hub.relay import HubConfig, SwarmHub
 FRAME = scenario.default().origin
 
 
-def rssi(tx: int, rx: int):
-    return encode("RADIO_RSSI", MEDIUM_NODE_ID, receiver=rx, transmitter=tx, seq=1, kind="data",
-                  delivered="delivered", lqi=100, rssi_dbm=-70.0, cir_db=10.0)
-
-
 def _recv_all(t: UdpTransport) -> list[bytes]:
     t.wait(1.0)
     return [d for d, _ in t.drain(100)]
 
 
-def test_the_loop_relays_between_agents_it_learnt_by_system_id(position_datagram):
+def test_the_loop_relays_between_agents_it_learnt_by_system_id(position_datagram, rssi_frame):
     wire = MemoryCanNetwork()
     medium = wire.bus()
     clock = StepClock(1.0)
@@ -34,7 +28,7 @@ def test_the_loop_relays_between_agents_it_learnt_by_system_id(position_datagram
     hub_addr = loop.transport.local_address
     a1, a2 = UdpTransport(), UdpTransport()
     try:
-        medium.send(rssi(1, 2))  # the medium heard unit 1's packet at unit 2, not the reverse
+        medium.send(rssi_frame(1, 2))  # the medium heard unit 1's packet at unit 2, not the reverse
         a2.send(position_datagram(2, 60.0, 0.0), hub_addr)  # unit 2 says hello first
         loop.transport.wait(1.0)
         loop.poll()

@@ -1,6 +1,6 @@
 """Bus-level integration: real processes on a real python-can-remote server on 127.0.0.1.
 
-Layout of every test here: `python -m firmware_sim bus` (OS-chosen port), a medium process
+Layout of every test here: the plugin's bus server (OS-chosen port), a medium process
 (the RF channel, source node 127), the Table 5.3 server (node 6) in one process, clients 1–5 in
 another, and the test itself as one more bus client that watches (and, below, floods) the bus.
 Every child is bounded by --duration-s and terminated in the fixture's finalizer.
@@ -19,24 +19,22 @@ from swarmlink.adapters.can import FRAME_ID_MASK, database, decode, encode, fram
 from swarmlink.adapters.can.bus import open_bus
 from swarmlink.errors import ProtocolError
 from swarmlink.parts.radio import table53
-from swarmlink.run.children import Child, python_module
+from swarmlink.run.children import Child
 
 
 @pytest.fixture
-def bus_server(children) -> Child:
-    server = children.radio("bus")
-    assert 0 < int(server.ready["port"]) < 65536
-    return server
+def bus_spec(swarmlink_can_bus) -> str:
+    return swarmlink_can_bus.spec
 
 
-@pytest.fixture
-def bus_spec(bus_server: Child) -> str:
-    return bus_server.ready["bus"]
+def _radio(procs, *args: object) -> Child:
+    """``swarmlink-radio ARGS`` as a child of the test."""
+    return procs.module("radio", "swarmlink.parts.radio", *args)
 
 
-def _table_5_3(children, spec: str, duration_s: float) -> list[Child]:
+def _table_5_3(procs, spec: str, duration_s: float) -> list[Child]:
     d = str(duration_s)
-    procs = []
+    started = []
     for args in (
         ("medium", "--bus", spec, "--duration-s", d),
         ("nodes", "--bus", spec, "--nodes", "6", "--role", "server", "--duration-s", d,
@@ -44,10 +42,10 @@ def _table_5_3(children, spec: str, duration_s: float) -> list[Child]:
         ("--bus", spec, "--nodes", "1-5", "--server-id", "6", "--law",
          ",".join(table53.LAWS_TABLE_5_3), "--duration-s", d, "--status-period-s", "0.5"),
     ):
-        child = children.radio(*args)
+        child = _radio(procs, *args)
         assert child.ready.program == "swarmlink-radio" and child.ready["bus"] == spec
-        procs.append(child)
-    return procs
+        started.append(child)
+    return started
 
 
 def test_bus_server_carries_frames_between_processes(bus_spec: str) -> None:
@@ -89,9 +87,9 @@ def test_receive_filters_are_applied_by_the_server(bus_spec: str) -> None:
             b.shutdown()
 
 
-def test_static_server_rss_settles_within_2_db_of_r_t(children, bus_spec: str) -> None:
+def test_static_server_rss_settles_within_2_db_of_r_t(swarmlink_processes, bus_spec: str) -> None:
     watch = open_bus(bus_spec)  # before the radios start, so it sees their first exchanges
-    _table_5_3(children, bus_spec, duration_s=40.0)
+    _table_5_3(swarmlink_processes, bus_spec, duration_s=40.0)
     acks: dict[int, list[float]] = {k: [] for k in table53.CLIENT_IDS}
     try:
         deadline = time.monotonic() + 40.0
@@ -158,10 +156,10 @@ def _bad_frames(count: int, seed: int) -> list[can.Message]:
 
 
 def test_ten_thousand_bad_frames_are_counted_and_nodes_keep_running(
-    children, bus_spec: str
+    swarmlink_processes, bus_spec: str
 ) -> None:
     n_bad = 10_000
-    procs = _table_5_3(children, bus_spec, duration_s=90.0)
+    procs = _table_5_3(swarmlink_processes, bus_spec, duration_s=90.0)
     flood = _bad_frames(n_bad, seed=7)
     watch = open_bus(bus_spec)
     try:
@@ -190,7 +188,7 @@ def test_ten_thousand_bad_frames_are_counted_and_nodes_keep_running(
 
 
 def test_mesh_of_five_peers_closes_the_all_to_all_loop_over_can(
-    children, bus_spec: str
+    swarmlink_processes, bus_spec: str
 ) -> None:
     # N = 5 is inside the limited capacity (N ≤ 6.47 at γ_t = 0.1, §5.1.2); more would not be
     n, r_t_dbm, rounds = 5, -65.0, 30
@@ -201,7 +199,7 @@ def test_mesh_of_five_peers_closes_the_all_to_all_loop_over_can(
         ("--bus", bus_spec, "--nodes", f"1-{n}", "--role", "peer", "--r-t-dbm", str(r_t_dbm),
          "--period-s", "0.1", "--duration-s", "40"),
     ):
-        children.radio(*args)
+        _radio(swarmlink_processes, *args)
     heard: dict[int, dict[int, list[float]]] = {k: {} for k in range(1, n + 1)}
     tx: dict[int, float] = {}
     try:
@@ -232,10 +230,10 @@ def test_mesh_of_five_peers_closes_the_all_to_all_loop_over_can(
 
 
 def test_record_command_writes_a_blf_python_can_reads_back(
-    children, bus_spec: str, tmp_path
+    swarmlink_processes, bus_spec: str, tmp_path
 ) -> None:
     out = tmp_path / "bus.blf"
-    rec = children.radio("record", "--bus", bus_spec, "--out", str(out), "--duration-s", "60",
+    rec = _radio(swarmlink_processes, "record", "--bus", bus_spec, "--out", str(out), "--duration-s", "60",
                          "--max-frames", "50")
     assert rec.ready["record"] == str(out)
     tx = open_bus(bus_spec)
@@ -250,10 +248,11 @@ def test_record_command_writes_a_blf_python_can_reads_back(
 
 
 def test_a_dead_bus_server_ends_a_node_process_with_a_clear_error(
-    children, bus_server: Child
+    swarmlink_processes, swarmlink_can_bus
 ) -> None:
-    spec = bus_server.ready["bus"]
-    node = children.radio("--bus", spec, "--nodes", "1-3", "--server-id", "9", "--duration-s", "60")
+    spec, bus_server = swarmlink_can_bus.spec, swarmlink_can_bus.server
+    node = _radio(swarmlink_processes, "--bus", spec, "--nodes", "1-3", "--server-id", "9",
+                  "--duration-s", "60")
     bus_server.proc.kill()
     bus_server.proc.wait(10)
     assert node.proc.wait(30) == 1
@@ -267,15 +266,15 @@ def _stderr(child: Child) -> str:
 
 
 def test_radio_host_and_hub_outlive_a_dead_bus_server_with_a_clear_error(
-    children, bus_server: Child, tmp_path
+    swarmlink_processes, swarmlink_can_bus, tmp_path
 ) -> None:
     """The radio host has nothing left to do and exits 1; the hub keeps relaying (its links age
     out) and still writes its counters; neither prints a traceback."""
-    spec = bus_server.ready["bus"]
+    spec, bus_server = swarmlink_can_bus.spec, swarmlink_can_bus.server
     common = ("--scenario", "default", "--units", "3", "--bus", spec)
     counters = tmp_path / "hub.json"
-    radiohost = children.start("radiohost", python_module("swarmlink.parts.radio.host", *common))
-    hub = children.start("hub", python_module("swarmlink.parts.hub", *common, "--counters", counters))
+    radiohost = swarmlink_processes.module("radiohost", "swarmlink.parts.radio.host", *common)
+    hub = swarmlink_processes.module("hub", "swarmlink.parts.hub", *common, "--counters", counters)
     assert radiohost.ready.program == "swarmlink-radiohost" and radiohost.ready["units"] == "3"
     assert hub.ready.address("udp")[0] == "127.0.0.1"
     bus_server.proc.kill()

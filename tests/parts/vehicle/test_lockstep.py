@@ -15,18 +15,15 @@ from swarmlink.parts.clock import StepClock
 from swarmlink.parts.daemon import serve
 from swarmlink.parts.vehicle.cli import build_parser, make_loop
 from swarmlink.parts.vehicle.node import snap_to_tick
-from swarmlink.run.children import Child
+from swarmlink.testing.mavlink import WAIT_S
 
 M = mavlink
-WAIT_S = 20.0  # generous real-time bound on a loaded machine; never asserted as a speed
 
 
 @pytest.fixture
-def lockstepped(children, ground_station):
-    sitl: Child = children.sitl("--port", 0, "--lockstep")
-    gcs = ground_station(sitl.ready.address("udp")[1], source_system=250)
-    yield sitl, gcs
-    gcs.close()
+def lockstepped(swarmlink_sitl):
+    sitl = swarmlink_sitl(lockstep=True)
+    return sitl, sitl.station
 
 
 def boot_ms(msgs: list) -> list[int]:

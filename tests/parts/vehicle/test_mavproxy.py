@@ -15,9 +15,9 @@ MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
 
 
 @pytest.mark.slow
-def test_mavproxy_detects_the_vehicle_and_prints_its_position(tmp_path: Path, children) -> None:
+def test_mavproxy_detects_the_vehicle_and_prints_its_position(tmp_path: Path, swarmlink_sitl) -> None:
     assert MAVPROXY is not None, "MAVProxy (PyPI: MAVProxy) must be installed in this venv"
-    port = children.sitl("--port", 0, "--instance", 2).ready.address("udp")[1]
+    port = swarmlink_sitl(instance=2, station=False).address[1]
     if True:  # the SITL stops with the fixture
         mp = subprocess.Popen(
             [sys.executable, MAVPROXY, f"--master=udpout:127.0.0.1:{port}",

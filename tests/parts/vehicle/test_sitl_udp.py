@@ -18,10 +18,11 @@ from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
 from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP, VELOCITY_ONLY
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.vehicle.cli import BASE_PORT, instance_port
-from swarmlink.run.children import Child, ChildError
+from swarmlink.run.children import ChildError
+from swarmlink.testing.mavlink import WAIT_S, Sitl, Station, start_sitl
+from swarmlink.testing.processes import Processes
 
 M = mavlink
-WAIT_S = 20.0  # generous real-time bound for a loaded 2-core machine; never asserted as a speed
 
 
 @pytest.fixture(scope="module")
@@ -32,33 +33,36 @@ def listener() -> Iterator[UdpTransport]:
 
 
 @pytest.fixture(scope="module")
-def sitl(listener: UdpTransport, module_children) -> Child:
-    return module_children.sitl("--port", 0, "--speedup", 4,
-                                "--out", f"udp:127.0.0.1:{listener.local_address[1]}")
+def sitl(listener: UdpTransport, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
+    """One SITL for the module's read-only checks (a JSBSim start costs seconds)."""
+    procs = Processes(tmp_path_factory.mktemp("sitl"))
+    vehicle = start_sitl(procs, speedup=4, out=[f"udp:127.0.0.1:{listener.local_address[1]}"])
+    yield vehicle
+    vehicle.close()
+    procs.close()
 
 
 @pytest.fixture(scope="module")
-def gcs(sitl: Child, ground_station):
-    station = ground_station(sitl.ready.address("udp")[1])
-    yield station
-    station.close()
+def gcs(sitl: Sitl) -> Station:
+    assert sitl.station is not None
+    return sitl.station
 
 
-def test_client_sees_a_fixed_wing_heartbeat_in_mavlink2(sitl: Child, gcs) -> None:
-    hb = gcs.wait_for("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
+def test_client_sees_a_fixed_wing_heartbeat_in_mavlink2(sitl: Sitl, gcs: Station) -> None:
+    hb = gcs.wait_message("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     assert hb.type == M.MAV_TYPE_FIXED_WING
     assert hb.get_msgbuf()[0] == 0xFD  # MAVLink 2 framing
-    assert sitl.ready["sysid"] == "1"
+    assert sitl.child.ready["sysid"] == "1" and sitl.system_id == 1
 
 
 def test_position_arrives_at_the_requested_interval(gcs) -> None:
     gp_id = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
     ack = gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, gp_id, 250_000)
     assert ack.result == M.MAV_RESULT_ACCEPTED
-    first = gcs.wait_for("GLOBAL_POSITION_INT").time_boot_ms
+    first = gcs.wait_message("GLOBAL_POSITION_INT").time_boot_ms
     stamps: list[int] = []
     while len(stamps) < 12:
-        m = gcs.wait_for("GLOBAL_POSITION_INT")
+        m = gcs.wait_message("GLOBAL_POSITION_INT")
         if m.time_boot_ms > first + 300:  # messages queued before the change have gone by
             stamps.append(m.time_boot_ms)
     gaps = [b - a for a, b in itertools.pairwise(stamps)]
@@ -68,7 +72,7 @@ def test_position_arrives_at_the_requested_interval(gcs) -> None:
 
 
 def test_position_is_plausible_in_mavlink_units(gcs) -> None:
-    gp = gcs.wait_for("GLOBAL_POSITION_INT")
+    gp = gcs.wait_message("GLOBAL_POSITION_INT")
     assert gp.lat == pytest.approx(473977420, abs=100_000)  # degE7, within ~1 km of the release
     assert gp.lon == pytest.approx(85455940, abs=150_000)
     assert 0 < gp.relative_alt <= 300_000  # mm above home, descending from 300 m
@@ -79,7 +83,7 @@ def test_every_command_is_acked(gcs) -> None:
     assert gcs.command(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_UNSUPPORTED
     ack = gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
     assert ack.result == M.MAV_RESULT_ACCEPTED
-    assert gcs.wait_for("HOME_POSITION").altitude == 488_000  # mm: the default terrain
+    assert gcs.wait_message("HOME_POSITION").altitude == 488_000  # mm: the default terrain
     # a wall-clock SITL refuses lock-step commands rather than ignoring them
     assert gcs.command(MAV_CMD_SIM_STEP, 100.0).result == M.MAV_RESULT_DENIED
 
@@ -110,24 +114,23 @@ def test_instance_numbering_follows_ardupilot() -> None:
     assert instance_port(0) == BASE_PORT and instance_port(3) == BASE_PORT + 30
 
 
-def test_instance_gives_the_system_id_and_bad_arguments_fail_loudly(children) -> None:
-    assert children.sitl("--instance", 3, "--port", 0, "--lockstep").ready["sysid"] == "4"
-    with pytest.raises(ChildError, match="no JSBSim aircraft 'no-such-glider'"):
-        children.sitl("--aircraft", "no-such-glider", "--port", 0)  # its stderr, in the error
+def test_instance_gives_the_system_id_and_bad_arguments_fail_loudly(swarmlink_sitl) -> None:
+    assert swarmlink_sitl(instance=3, lockstep=True, station=False).system_id == 4
+    with pytest.raises(ChildError, match="no JSBSim aircraft 'no-such-glider'"):  # its stderr
+        swarmlink_sitl(args=["--aircraft", "no-such-glider"], station=False)
 
 
-def test_flood_of_bad_datagrams_is_counted_and_survived(children, ground_station) -> None:
+def test_flood_of_bad_datagrams_is_counted_and_survived(swarmlink_sitl) -> None:
     """10⁴ random, truncated and bad-CRC datagrams, then NaN setpoints: no crash, counters rise."""
     rng = random.Random(44)
     enc = Encoder(255, 190)
     good = enc.pack(M.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, M.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY, 0, 0, 0, 5.0, 0, 0, 0, 0, 0, 0, 0))
-    p = children.sitl("--port", 0, "--speedup", 4, "--log-level", "INFO")
-    address = p.ready.address("udp")
+    sitl = swarmlink_sitl(speedup=4, args=["--log-level", "INFO"])
+    p, address, conn = sitl.child, sitl.address, sitl.station
     with UdpTransport() as tx:
-        conn = ground_station(address[1])
-        try:
-            conn.wait_for("HEARTBEAT")
+        if True:
+            conn.wait_message("HEARTBEAT")
             sent = 0
             for batch in range(100):  # batches small enough for the kernel's socket buffer
                 for i in range(100):
@@ -145,7 +148,7 @@ def test_flood_of_bad_datagrams_is_counted_and_survived(children, ground_station
                 # was read (or dropped by the kernel, which the counter check below tolerates)
                 conn.command(M.MAV_CMD_NAV_TAKEOFF)
             assert sent == 10_000
-            status = conn.wait_for("SYS_STATUS", lambda m: m.errors_comm >= 9_000)
+            status = conn.wait_message("SYS_STATUS", lambda m: m.errors_comm >= 9_000)
             assert status.errors_comm <= 65535
             # NaN and out-of-range setpoints: rejected and logged, the process carries on
             conn.conn.mav.set_position_target_local_ned_send(
@@ -156,11 +159,9 @@ def test_flood_of_bad_datagrams_is_counted_and_survived(children, ground_station
                 900.0, 0.0, 0, 0, 0, 0, 0, 0)
             assert conn.command(M.MAV_CMD_REQUEST_MESSAGE,
                            M.MAVLINK_MSG_ID_HOME_POSITION).result == M.MAV_RESULT_ACCEPTED
-            assert conn.wait_for("HEARTBEAT").type == M.MAV_TYPE_FIXED_WING
+            assert conn.wait_message("HEARTBEAT").type == M.MAV_TYPE_FIXED_WING
             assert p.alive
-        finally:
-            conn.close()
-    p.stop()
+    sitl.close()
     assert p.log_path is not None
     text = p.log_path.read_text()
     assert "rejected input from" in text
