@@ -29,7 +29,7 @@ WAIT_S = 20.0  # wall seconds a reply may take on a loaded 2-core machine; never
 STEP_S = 0.1  # a lock-stepped wait advances the vehicle this far per step (its stream's period)
 GCS_SYSTEM, GCS_COMPONENT = 255, 190  # MAVProxy's ids
 
-Cond = Callable[[M.MAVLink_message], bool]
+Cond = Callable[[mavlink.MAVLink_message], bool]
 
 
 class Station:
@@ -46,13 +46,13 @@ class Station:
         )  # fmt: skip
         self.target_system, self.lockstep, self.speedup = target_system, lockstep, speedup
         self.sim_time_s: float | None = None  # the vehicle's latest time_boot_ms, in seconds
-        self._inbox: deque[M.MAVLink_message] = deque()  # read while stepping, not yet waited for
+        self._inbox: deque[mavlink.MAVLink_message] = deque()  # read while stepping, not yet waited for
         self.hello()
 
     def hello(self) -> None:
         self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
-    def _recv(self, timeout_s: float) -> M.MAVLink_message | None:
+    def _recv(self, timeout_s: float) -> mavlink.MAVLink_message | None:
         if self._inbox:
             return self._inbox.popleft()
         msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
@@ -60,7 +60,7 @@ class Station:
             self._note_time(msg)
         return msg
 
-    def _note_time(self, msg: M.MAVLink_message) -> None:
+    def _note_time(self, msg: mavlink.MAVLink_message) -> None:
         t_ms = getattr(msg, "time_boot_ms", None)
         if t_ms is not None and msg.get_srcSystem() == self.target_system:
             self.sim_time_s = max(self.sim_time_s or 0.0, t_ms / 1000.0)
@@ -68,7 +68,7 @@ class Station:
     def wait_message(
         self, kind: str, cond: Cond = lambda m: True, timeout_s: float = 60.0,
         resend: Callable[[], None] | None = None, drive: bool | None = None,
-    ) -> M.MAVLink_message:  # fmt: skip
+    ) -> mavlink.MAVLink_message:  # fmt: skip
         """The next ``kind`` message that satisfies ``cond`` within ``timeout_s`` of the vehicle's
         time. ``resend`` repeats a request every 0.5 s, as the command protocol does when a
         datagram is lost; ``drive`` (default: on a lock-stepped vehicle) steps its clock meanwhile."""
@@ -95,27 +95,27 @@ class Station:
         )
 
     def wait_altitude(self, lo_m: float, hi_m: float, timeout_s: float = 60.0,
-                      relative: bool = True) -> M.MAVLink_message:
+                      relative: bool = True) -> mavlink.MAVLink_message:
         """GLOBAL_POSITION_INT with the altitude in [lo_m, hi_m] (above home, or MSL)."""
 
-        def inside(m: M.MAVLink_message) -> bool:
+        def inside(m: mavlink.MAVLink_message) -> bool:
             alt = (m.relative_alt if relative else m.alt) / 1000.0
             return lo_m <= alt <= hi_m
 
         return self.wait_message("GLOBAL_POSITION_INT", inside, timeout_s)
 
     def wait_position_within(self, lat_deg: float, lon_deg: float, radius_m: float,
-                             timeout_s: float = 60.0) -> M.MAVLink_message:
+                             timeout_s: float = 60.0) -> mavlink.MAVLink_message:
         """GLOBAL_POSITION_INT within ``radius_m`` (horizontal) of the point."""
         frame = LocalFrame(lat_deg, lon_deg, 0.0)
 
-        def near(m: M.MAVLink_message) -> bool:
+        def near(m: mavlink.MAVLink_message) -> bool:
             e, n, _ = frame.to_local(m.lat / 1e7, m.lon / 1e7, 0.0)
             return math.hypot(float(e), float(n)) <= radius_m
 
         return self.wait_message("GLOBAL_POSITION_INT", near, timeout_s)
 
-    def command(self, cmd: int, *params: float, target: int | None = None) -> M.MAVLink_message:
+    def command(self, cmd: int, *params: float, target: int | None = None) -> mavlink.MAVLink_message:
         """COMMAND_LONG until its COMMAND_ACK comes back."""
         p = [*params, *[0.0] * (7 - len(params))]
         tgt = self.target_system if target is None else target
@@ -127,11 +127,11 @@ class Station:
         return self.wait_message("COMMAND_ACK", lambda m: m.command == cmd, WAIT_S,
                                  resend=send, drive=False)
 
-    def step_to(self, t_s: float, target: int | None = None) -> list[M.MAVLink_message]:
+    def step_to(self, t_s: float, target: int | None = None) -> list[mavlink.MAVLink_message]:
         """Lock-step the vehicle to ``t_s``: SIM_STEP until its ACK (a barrier); returns what came
         meanwhile, which the waits also see."""
         tgt = self.target_system if target is None else target
-        seen: list[M.MAVLink_message] = []
+        seen: list[mavlink.MAVLink_message] = []
         end = time.monotonic() + WAIT_S
         while time.monotonic() < end:
             self.conn.mav.command_long_send(tgt, 1, MAV_CMD_SIM_STEP, 0, t_s, 0, 0, 0, 0, 0, 0)

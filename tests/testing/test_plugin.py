@@ -13,7 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from swarmlink import scenario
 from swarmlink.adapters.can import encode
+from swarmlink.adapters.contracts import SetpointKind, read_agent_track
+from swarmlink.run.build import release_states
 from swarmlink.testing.bus import assert_frames
 from swarmlink.testing.leaks import live_children
 
@@ -69,6 +72,27 @@ def test_a_lockstepped_sitl_runs_its_clock_while_the_station_waits(swarmlink_sit
     assert st.sim_time_s > t0 + 1.0  # only the waits moved its time
     with pytest.raises(AssertionError, match="within 1 s of the vehicle's time"):
         st.wait_altitude(5000.0, 6000.0, timeout_s=1.0)  # a glider never climbs 5 km
+
+
+def test_an_agent_flies_a_sitl_from_the_scenarios_release(swarmlink_sitl, swarmlink_agent,
+                                                          tmp_path: Path):
+    scn = scenario.default().with_overrides(units=2, speedup=4)
+    sitl = swarmlink_sitl(speedup=4, release=release_states(scn)[0], station=False)
+    tracks = tmp_path / "agent-1.csv"
+    agent = swarmlink_agent(sitl.address, unit=0, args=["--units", 2, "--speedup", 4,
+                                                         "--tracks", tracks])
+    assert agent.ready["sysid"] == "1"
+    deadline = time.monotonic() + 60.0  # wall bound on a loaded machine, not a speed check
+    flown: list = []
+    while time.monotonic() < deadline and len(flown) < 20:
+        time.sleep(0.5)
+        flown = [r for r in read_agent_track(tracks)[0] if r.setpoint == SetpointKind.POSITION]
+    agent.stop()
+    assert agent.proc.returncode == 0
+    assert len(flown) >= 20  # 2 s of its vehicle's time at 10 Hz, each tick a position setpoint
+    # its own position is the SITL's, released where the scenario says unit 1 starts
+    z0 = scn.release_positions()[0]
+    assert abs(flown[0].z - z0) < 100.0
 
 
 INNER_LEAKS = '''
