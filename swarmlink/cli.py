@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from swarmlink import scenario
-from swarmlink.errors import ScenarioError, SwarmlinkError
+from swarmlink.errors import OutputError, ScenarioError, SwarmlinkError
 from swarmlink.reproduce.report import reproduce
 from swarmlink.run import run
+from swarmlink.run.folders import default_out
+from swarmlink.run.interrupts import signal_name, signal_number, stop_signals
 from swarmlink.run.outputs import summary
+from swarmlink.run.preflight import check, preflight
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -28,31 +32,43 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    ok, text = scenario.check(args.file)
+    ok, text = check(args.file)
     print(text, file=sys.stdout if ok else sys.stderr)
     return 0 if ok else 2
 
 
 def _run(args: argparse.Namespace) -> int:
+    """Exit 2 with one line when the scenario or ``--out`` cannot be used (nothing written), 1
+    when a part failed, 128 + n when signal n stopped the run (scored and written as recorded)."""
     try:
         scn = scenario.load(args.file) if args.file else scenario.default()
         scn = scn.with_overrides(
             seed=args.seed, mode=args.mode, units=args.units, speedup=args.speedup
         )
+        pre = preflight(scn)
     except ScenarioError as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{scn.mode}-seed{scn.seed}"
+    for w in pre.warnings:
+        print(f"swarmlink run: warning: {w}", file=sys.stderr)
+    out = Path(args.out) if args.out else default_out(scn)
     try:
-        result = run(scn, out, progress=not args.quiet)
-    except KeyboardInterrupt:  # during start-up: nothing flew yet, so nothing to write
-        print("swarmlink run: interrupted before the swarm was released", file=sys.stderr)
-        return 130
-    except SwarmlinkError as err:  # a part that did not start, say: its command and its words
+        with stop_signals():
+            result = run(scn, out, progress=not args.quiet, force=args.force, checked=pre)
+    except OutputError as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as stop:  # during start-up: nothing flew yet, nothing scored
+        print(f"swarmlink run: {signal_name(stop)} before the swarm was released; what was "
+              f"written is in {out}", file=sys.stderr)
+        return 128 + signal_number(stop)
+    except SwarmlinkError as err:  # a part that did not start, say: its command and its words
+        print(f"swarmlink run: {err} (what was written is in {out})", file=sys.stderr)
         return 1
     print(summary(scn, result, out, scn.mode))
-    return 130 if "interrupted_at_s" in result else 0  # 128 + SIGINT, as a shell reports it
+    if "interrupted_by" in result:  # 128 + n, as a shell reports a process its signal stopped
+        return 128 + int(signal.Signals[result["interrupted_by"]])
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,10 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--mode", choices=tuple(scenario.Mode), default=None, help="override scenario.mode"
     )
     run.add_argument("--seed", type=int, default=None, help="override scenario.seed")
-    run.add_argument("--out", default=None, help="run directory (default: runs/NAME-MODE-seedN)")
+    run.add_argument("--out", default=None,
+                     help="run folder, new or empty (default: runs/STEM-MODE-seedN, STEM the file's)")
     run.add_argument("--units", type=int, default=None, help="override the number of units")
     run.add_argument("--speedup", type=float, default=None, help="override scenario.speedup (sitl)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--force", action="store_true",
+                     help="replace the --out folder when it holds an earlier run")
     run.set_defaults(func=_run)
     chk = sub.add_parser("check", help="validate a scenario file and print its summary")
     chk.add_argument(
@@ -95,7 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt as stop:  # outside a run (loading, the summary): nothing to score
+        print(f"swarmlink: {signal_name(stop)}", file=sys.stderr)
+        return 128 + signal_number(stop)
 
 
 if __name__ == "__main__":

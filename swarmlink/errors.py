@@ -27,3 +27,7 @@ class ProtocolError(SwarmlinkError):
 
 class LinkLostError(SwarmlinkError, ConnectionError):
     """A transport a process cannot work without went away (its bus server died, say)."""
+
+
+class OutputError(SwarmlinkError, OSError):
+    """A run folder that cannot be used (a file, not empty, not writable); names the path."""

@@ -8,12 +8,29 @@ from pathlib import Path
 from typing import Any
 
 from swarmlink.run.fast import run_fast
+from swarmlink.run.folders import publish, stage
+from swarmlink.run.preflight import Preflight, preflight
 from swarmlink.run.sitl import run_sitl
 from swarmlink.scenario import Mode, Scenario
 
 
-def run(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
-    """Run ``scn`` in its mode; ``outcome.json`` and the other outputs land in ``out_dir``."""
-    if scn.mode == Mode.SITL:
-        return run_sitl(scn, out_dir, progress=progress)
-    return run_fast(scn, out_dir, progress=progress)
+def run(
+    scn: Scenario, out_dir: Path, progress: bool = True, force: bool = False,
+    checked: Preflight | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Run ``scn`` in its mode; ``outcome.json`` and the other outputs land in ``out_dir``, which
+    must be new or empty unless ``force``. Nothing is written before :func:`preflight` and the
+    folder check pass (ScenarioError, OutputError); the run fills a staging folder beside
+    ``out_dir`` and moves it into place at the end, also when it stops on an error (then with
+    ``error.txt`` saying which). ``checked``: this scenario's preflight, when the caller has it."""
+    warnings = (checked or preflight(scn)).warnings
+    staging = stage(out_dir, force)
+    go = run_sitl if scn.mode == Mode.SITL else run_fast
+    try:
+        result = go(scn, staging, progress=progress, warnings=warnings)
+    except BaseException as err:
+        (staging / "error.txt").write_text(f"{type(err).__name__}: {err}\n")
+        publish(staging, out_dir)
+        raise
+    publish(staging, out_dir)
+    return result

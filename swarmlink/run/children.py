@@ -8,16 +8,24 @@ log file. Stopping is SIGTERM (each daemon then writes what it leaves behind), S
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import os
 import selectors
+import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Self
 
 from swarmlink.adapters.contracts import ReadyLine
 from swarmlink.errors import ProtocolError, SwarmlinkError
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True) if sys.platform == "linux" else None
 
 STARTUP_S = 60.0  # generous: a cold interpreter importing JSBSim, N of them on 2 cores
 STOP_S = 10.0  # SIGTERM, then this long to finish writing, then SIGKILL
@@ -30,6 +38,22 @@ class ChildError(SwarmlinkError, RuntimeError):
 def python_module(module: str, *args: object) -> list[str]:
     """The argv of ``python -m module args...`` in this interpreter."""
     return [sys.executable, "-m", module, *(str(a) for a in args)]
+
+
+def _die_with(parent_pid: int) -> Callable[[], None]:
+    """For ``preexec_fn``: the child gets SIGTERM when its parent dies, even by SIGKILL, so a
+    killed orchestrator leaves no swarm running (Linux ``PR_SET_PDEATHSIG``; elsewhere nothing).
+    The kernel sends it when the *thread* that started the child ends, so children are started
+    from a thread that lives as long as they should (the main one, here). A parent that died
+    before the call is caught by the ppid check."""
+
+    def arm() -> None:
+        if _libc is not None:
+            _libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    return arm
 
 
 def first_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
@@ -52,7 +76,7 @@ class Child:
 
     def __init__(
         self, name: str, argv: list[str], log_path: Path | None = None,
-        startup_s: float = STARTUP_S,
+        startup_s: float = STARTUP_S, env: dict[str, str] | None = None,
     ):  # fmt: skip
         self.name = name
         self.log_path = log_path
@@ -60,6 +84,7 @@ class Child:
         self.proc = subprocess.Popen(
             argv, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
             stderr=self._log if self._log is not None else subprocess.DEVNULL,
+            preexec_fn=_die_with(os.getpid()), env=env,
         )  # fmt: skip
         self.died_at_s: float | None = None
         line = first_line(self.proc, startup_s)
@@ -113,11 +138,12 @@ class Supervisor:
     """A run's children: started in order, their deaths recorded once, all stopped at the end."""
 
     log_dir: Path
+    env: dict[str, str] | None = None  # every child's environment (None: this process's)
     children: list[Child] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
 
     def start(self, name: str, argv: list[str]) -> Child:
-        child = Child(name, argv, self.log_dir / f"{name}.log")
+        child = Child(name, argv, self.log_dir / f"{name}.log", env=self.env)
         self.children.append(child)
         return child
 

@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import csv
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from swarmlink.adapters.contracts import TRACK_COLUMNS, TickRecord
+from swarmlink.adapters.contracts import TRACK_COLUMNS, TickRecord, write_json
 from swarmlink.laws.formation import Stage
 from swarmlink.reproduce.plots import draw_areas
 from swarmlink.run.recording import Recorder
@@ -47,7 +46,7 @@ class Progress:
 
 
 def write_outputs(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> None:
-    (out_dir / "outcome.json").write_text(json.dumps(result, indent=2, sort_keys=False) + "\n")
+    write_json(out_dir / "outcome.json", result, indent=2)
     write_tracks(scn, rec, out_dir)
     if scn.outputs.plot:
         plot(scn, rec, result, out_dir)
@@ -161,9 +160,12 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
     ]
     if result.get("interrupted_at_s") is not None:
         lines.append(
-            f"  INTERRUPTED at t = {result['interrupted_at_s']} s (Ctrl-C): what was recorded is "
-            "written and scored; units still in the air count as lost"
+            f"  INTERRUPTED at t = {result['interrupted_at_s']} s "
+            f"({result.get('interrupted_by', 'SIGINT')}): what was recorded is written and "
+            "scored; units still in the air count as lost"
         )
+    for w in result.get("warnings", []):
+        lines.append(f"  WARNING: {w}")
     lines += _sitl_lines(result.get("sitl"))
     return "\n".join(lines)
 

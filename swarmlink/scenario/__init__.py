@@ -5,16 +5,17 @@ Every error is a :class:`~swarmlink.errors.ScenarioError` whose message starts w
 integer ≥ 1, got -3``). Unknown keys are errors that list the allowed keys and suggest the closest.
 
 :func:`load` checks the schema and the relations between keys; the geometry (a self-intersecting
-shape, an unreadable GeoJSON) is checked when contours are built, which :func:`check` does for
-every area and obstacle. The embedded default is ``swarmlink/data/default_scenario.toml``.
+shape, an unreadable GeoJSON) is checked when contours are built; what needs the parts (the
+aircraft, the guard inset) is checked by ``swarmlink.run.preflight``, which ``swarmlink check`` and
+``swarmlink run`` share. The embedded default is ``swarmlink/data/default_scenario.toml``.
 
 Modules: ``values`` (strict reading of one table), ``shapes`` (area and obstacle sources, the files
-read), ``schema`` (the dataclasses and what they derive), ``reader`` (the file), ``check``, and
+read), ``schema`` (the dataclasses and what they derive), ``reader`` (the file), ``check`` (the
+summary ``swarmlink check`` prints), and
 ``args`` (the scenario on a part's command line).
 """
 
 from swarmlink.errors import ScenarioError
-from swarmlink.scenario.check import check
 from swarmlink.scenario.reader import default, load, loads
 from swarmlink.scenario.schema import (
     AreaSpec,
@@ -32,6 +33,6 @@ from swarmlink.scenario.shapes import ShapeKind, ShapeSpec
 
 __all__ = [
     "AreaSpec", "ControllerSpec", "Mode", "Output", "OutputsSpec", "RadioSpec", "ReleasePattern",
-    "Scenario", "ScenarioError", "ShapeKind", "ShapeSpec", "TrackFormat", "UnitsSpec", "check",
+    "Scenario", "ScenarioError", "ShapeKind", "ShapeSpec", "TrackFormat", "UnitsSpec",
     "default", "load", "loads",
 ]  # fmt: skip

@@ -1,26 +1,10 @@
-"""``swarmlink check``: validate a scenario fully and say what it describes."""
+"""What ``swarmlink check`` prints of a scenario that passed (the checks: ``run.preflight``)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from swarmlink.errors import ScenarioError
 from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import Area
-from swarmlink.scenario.reader import default, load
 from swarmlink.scenario.schema import WEIGHT_KEYS, Scenario
-
-
-def check(path: str | Path | None) -> tuple[bool, str]:
-    """Validate fully (schema, every contour, the formation areas): (True, summary) or
-    (False, the error message). ``None`` checks the embedded default."""
-    try:
-        scn = default() if path is None else load(path)
-        areas = scn.formation_areas()
-        obstacles = scn.obstacle_contours()
-    except ScenarioError as err:
-        return False, str(err)
-    return True, summary(scn, areas, obstacles)
 
 
 def summary(s: Scenario, areas: list[Area], obstacles: list[Contour]) -> str:

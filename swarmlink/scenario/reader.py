@@ -21,6 +21,7 @@ from swarmlink.scenario.schema import (
     WEIGHT_KEYS,
     AreaSpec,
     ControllerSpec,
+    MavlinkSpec,
     Mode,
     Output,
     OutputsSpec,
@@ -34,7 +35,8 @@ from swarmlink.scenario.schema import (
 from swarmlink.scenario.shapes import SHAPE_SOURCES, read_shape
 from swarmlink.scenario.values import Table, show
 
-_TOP_KEYS = ("scenario", "origin", "areas", "obstacles", "units", "controller", "radio", "outputs")
+_TOP_KEYS = ("scenario", "origin", "areas", "obstacles", "units", "controller", "radio", "outputs",
+             "mavlink")
 _SCENARIO_KEYS = ("name", "seed", "mode", "speedup", "time_limit_s")
 _PLACEMENT_KEYS = ("center_m", "rotation_deg")
 _OBSTACLE_KEYS = SHAPE_SOURCES + _PLACEMENT_KEYS
@@ -49,6 +51,11 @@ _CONTROLLER_KEYS = (
 )  # fmt: skip
 _RADIO_KEYS = ("law", "R_t_dbm", "packet_loss", "range_m", "medium")
 _OUTPUTS_KEYS = ("tracks", "tlog", "can_log", "plot")
+_MAVLINK_KEYS = ("signing_key",)
+
+
+#: a controller faster than the SITL autopilot's 50 Hz control loop sends setpoints nobody reads
+MAX_RATE_HZ = 50.0
 
 
 def load(path: str | Path) -> Scenario:
@@ -95,6 +102,7 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         controller=_controller(top.table("controller", _CONTROLLER_KEYS, required=False), units),
         radio=_radio(top.table("radio", _RADIO_KEYS, required=False)),
         outputs=_outputs(top.table("outputs", _OUTPUTS_KEYS, required=False)),
+        mavlink=_mavlink(top.table("mavlink", _MAVLINK_KEYS, required=False)),
         source=source,
     )
     cross_check(scenario)
@@ -129,7 +137,7 @@ def _units(t: Table) -> UnitsSpec:
 def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
     return ControllerSpec(
         output=Output(t.string("output", "position", choices=tuple(Output))),
-        rate_hz=t.number("rate_hz", 10.0, gt=0),
+        rate_hz=t.number("rate_hz", 10.0, gt=0, le=MAX_RATE_HZ),
         mass_kg=t.number("mass_kg", 100.0, gt=0),
         ref_speed_max_m_s=t.number(
             "ref_speed_max_m_s", round(REF_SPEED_FRACTION * units.airspeed_m_s, 9), gt=0
@@ -153,6 +161,13 @@ def _radio(t: Table) -> RadioSpec:
         range_m=t.number("range_m", math.inf, gt=0, allow_inf=True),
         medium=t.number_table("medium"),
     )
+
+
+def _mavlink(t: Table) -> MavlinkSpec:
+    key = t.raw("signing_key", "")
+    if not isinstance(key, str):
+        raise t.error("signing_key", f"expected a passphrase string (\"\" = off), got {show(key)}")
+    return MavlinkSpec(key)
 
 
 def _outputs(t: Table) -> OutputsSpec:

@@ -153,27 +153,34 @@ def _reference_hex(out_dir: Path) -> float:
     return metrics.hex_ratio(area.contour, np.array(list(last.values())))
 
 
-def _interrupt_run(tmp_path: Path, *args: str) -> tuple[int, str, Path]:
-    """``swarmlink run`` as a user starts it, Ctrl-C (SIGINT to it alone) once its tlog has grown
-    past 20 kB, i.e. mid-flight; its exit code, its stdout and its run directory."""
+def _interrupt_run(tmp_path: Path, *args: str, sig: int = signal.SIGINT) -> tuple[int, str, Path]:
+    """``swarmlink run`` as a user starts it, stopped with ``sig`` (to it alone; Ctrl-C's SIGINT
+    by default) once its tlog, in the staging folder beside ``--out``, has grown past 20 kB, i.e.
+    mid-flight; its exit code, its stdout and its run folder."""
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "swarmlink", "run", *args, "--out", str(out),
                           "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    tlog, end = out / "flight.tlog", time.monotonic() + 120.0
-    while not (tlog.exists() and tlog.stat().st_size > 20_000) and p.poll() is None:
+    end = time.monotonic() + 120.0
+    while p.poll() is None:
+        tlogs = list(tmp_path.glob(".run.*.partial/flight.tlog"))
+        if tlogs and tlogs[0].stat().st_size > 20_000:
+            break
         assert time.monotonic() < end, "the run never got going"
         time.sleep(0.1)
     assert p.poll() is None, p.communicate()  # still flying when interrupted
-    p.send_signal(signal.SIGINT)
+    assert not out.exists()  # the run folder appears when the run is over
+    p.send_signal(sig)
     stdout, stderr = p.communicate(timeout=120.0)
     assert "Traceback" not in stderr, stderr
     return p.returncode, stdout, out
 
 
-def test_ctrl_c_in_fast_mode_writes_and_scores_what_was_recorded(tmp_path: Path):
-    rc, stdout, out = _interrupt_run(tmp_path, "--mode", "fast", "--units", "4")
-    assert rc == 130  # 128 + SIGINT, as a shell reports an interrupted command
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_stop_signal_in_fast_mode_writes_and_scores_what_was_recorded(tmp_path: Path, sig):
+    rc, stdout, out = _interrupt_run(tmp_path, "--mode", "fast", "--units", "4", sig=sig)
+    assert rc == 128 + sig  # as a shell reports a command its signal stopped (130, 143)
     result = json.loads((out / "outcome.json").read_text())
+    assert result["interrupted_by"] == signal.Signals(sig).name
     t_stop = result["interrupted_at_s"]
     assert 0.0 < t_stop < 100.0  # long before any touchdown (the default run lands at ~285 s)
     assert result["metrics"]["duration_s"] == t_stop and result["metrics"]["units_lost"] == 4
@@ -188,8 +195,28 @@ def test_ctrl_c_in_sitl_mode_stops_every_child_and_writes_the_outcome(tmp_path: 
     assert rc == 130
     result = json.loads((out / "outcome.json").read_text())
     assert result["interrupted_at_s"] > 0.0 and "INTERRUPTED" in stdout
-    # no child outlives the run: each was started with a path inside the run directory
-    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout
+    # no child outlives the run: each was started with a path inside the run's staging folder
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout
+    assert left.strip() == "", left
+
+
+def test_sigkill_of_the_orchestrator_takes_its_children_with_it(tmp_path: Path):
+    """Nothing gets to clean up after SIGKILL: the children go because the kernel tells them."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "swarmlink", "run", "--mode", "sitl", "--units",
+                          "2", "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 120.0
+    while p.poll() is None and not list(tmp_path.glob(".run.*.partial/agent-2.csv")):
+        assert time.monotonic() < end, "the swarm never started"
+        time.sleep(0.2)
+    (staging,) = tmp_path.glob(".run.*.partial")
+    kids = subprocess.run(["pgrep", "-f", str(staging)], capture_output=True, text=True).stdout
+    assert len(kids.split()) >= 4, kids  # hub, radio host, 2 SITLs, 2 agents: started
+    p.kill()
+    p.wait(10)
+    time.sleep(5.0)
+    left = subprocess.run(["pgrep", "-f", str(staging)], capture_output=True, text=True).stdout
     assert left.strip() == "", left
 
 

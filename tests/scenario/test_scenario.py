@@ -12,6 +12,7 @@ from swarmlink import scenario
 from swarmlink.errors import ScenarioError
 from swarmlink.laws.analysis import suggest_params, thesis_damping
 from swarmlink.laws.geo import LocalFrame
+from swarmlink.run.preflight import check
 from swarmlink.scenario.shapes import APPENDIX_KEYS, POLYGON_POINTS
 
 ORIGIN = """
@@ -179,7 +180,7 @@ def test_bad_geometry_names_key_and_contour_error(shape, path, fragment, tmp_pat
     with pytest.raises(ScenarioError) as info:
         scn.contours()
     assert str(info.value).startswith(f"{file}: {path}: ") and fragment in str(info.value)
-    ok, msg = scenario.check(file)
+    ok, msg = check(file)
     assert not ok and msg == str(info.value)
 
 
@@ -195,7 +196,7 @@ def test_bad_geometry_names_key_and_contour_error(shape, path, fragment, tmp_pat
 def test_bad_geojson_content_names_key(content, fragment, tmp_path):
     (tmp_path / "f.geojson").write_text(content)
     (tmp_path / "f.toml").write_text(ORIGIN + '[[areas]]\nunits = 3\ngeojson = "f.geojson"\n')
-    ok, msg = scenario.check(tmp_path / "f.toml")
+    ok, msg = check(tmp_path / "f.toml")
     assert not ok and msg.startswith(f"{tmp_path / 'f.toml'}: areas[0].geojson: "), msg
     assert fragment in msg, msg
 
@@ -203,7 +204,7 @@ def test_bad_geojson_content_names_key(content, fragment, tmp_path):
 def test_unreadable_file_is_named(tmp_path):
     with pytest.raises(ScenarioError, match=r"missing\.toml: cannot read scenario file"):
         scenario.load(tmp_path / "missing.toml")
-    ok, msg = scenario.check(tmp_path / "missing.toml")
+    ok, msg = check(tmp_path / "missing.toml")
     assert not ok and "missing.toml" in msg
 
 
@@ -222,7 +223,7 @@ def test_default_is_the_documented_scenario():
     assert (u.release, u.release_center_m, u.release_spacing_m) == ("line", (-800.0, 0.0), 60.0)
     assert (u.release_heading_deg, u.alt_m, u.airspeed_m_s) == (90.0, 260.0, 12.0)
     assert scn.controller.ref_speed_max_m_s == pytest.approx(0.8 * u.airspeed_m_s)
-    ok, summary = scenario.check(None)
+    ok, summary = check(None)
     assert ok, summary
     assert "12 units" in summary and "stage-1 circle" in summary and "line of 12" in summary
 
@@ -291,6 +292,7 @@ def test_load_geojson_csv_and_points_areas(tmp_path):
         + '[[areas]]\nname = "pt"\nunits = 2\npoints = [[0, 0], [300, 0], [300, 200], [0, 200]]\n'
         + "center_m = [0, -400]\n"
         + "[[obstacles]]\nshape = { a = 2, c = 0, d = 10 }\ncenter_m = [400, 50]\n"
+        + "[controller]\nguard_m = 15.0\n"  # the default 35 m would leave nothing of the 50 m strip
     )
     scn = scenario.load(file)
     assert scn.areas[0].shape.path == (tmp_path / "shapes" / "field.geojson").resolve()
@@ -305,7 +307,7 @@ def test_load_geojson_csv_and_points_areas(tmp_path):
     assert all(len(c) >= POLYGON_POINTS for c in (gj, cs, pt))
     (obstacle,) = scn.obstacle_contours()
     assert abs(obstacle.centroid - (400 + 50j)) < 1e-6 and obstacle.r_c == pytest.approx(10, 1e-3)
-    ok, summary = scenario.check(file)
+    ok, summary = check(file)
     assert ok, summary
     assert "'gj': 4 units, 20000 m²" in summary and "obstacles: 1" in summary
     assert json.loads(json.dumps(scn.to_dict()))["areas"][0]["shape"]["path"] == str(

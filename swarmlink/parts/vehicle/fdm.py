@@ -40,6 +40,23 @@ def envelope_for(aircraft: str, fdm: jsbsim.FGFDMExec) -> Envelope:
     return Envelope(v_s, 1.3 * v_s, 1.6 * v_s, 3.5 * v_s)
 
 
+def envelope_of(aircraft: str, root_dir: str | None = None) -> Envelope:
+    """The envelope of a JSBSim model, loaded once to read it (ParameterError if it is missing)."""
+    if aircraft == DEFAULT_AIRCRAFT:
+        return MINISGS_ENVELOPE
+    return envelope_for(aircraft, _load(aircraft, root_dir or jsbsim.get_default_root_dir()))
+
+
+def _load(aircraft: str, root: str) -> jsbsim.FGFDMExec:
+    aircraft_path(aircraft, root)
+    jsbsim.FGJSBBase().debug_lvl = 0  # keep JSBSim's console banner and property dump quiet
+    fdm = jsbsim.FGFDMExec(root)
+    fdm.set_debug_level(0)
+    if not fdm.load_model(aircraft):
+        raise ParameterError(f"JSBSim could not load aircraft {aircraft!r} from {root}")
+    return fdm
+
+
 def aircraft_path(aircraft: str, root_dir: str) -> str:
     path = os.path.join(root_dir, "aircraft", aircraft, f"{aircraft}.xml")
     if not os.path.isfile(path):
@@ -63,12 +80,7 @@ class Glider:
         if fdm_rate_hz <= 0 or control_divisor <= 0:
             raise ParameterError("fdm_rate_hz and control_divisor must be positive integers")
         root = root_dir or jsbsim.get_default_root_dir()
-        aircraft_path(aircraft, root)
-        jsbsim.FGJSBBase().debug_lvl = 0  # keep JSBSim's console banner and property dump quiet
-        fdm = jsbsim.FGFDMExec(root)
-        fdm.set_debug_level(0)
-        if not fdm.load_model(aircraft):
-            raise ParameterError(f"JSBSim could not load aircraft {aircraft!r} from {root}")
+        fdm = _load(aircraft, root)
         self.dt_s = 1.0 / fdm_rate_hz
         fdm.set_dt(self.dt_s)
         fdm["ic/lat-geod-deg"] = init.lat_deg
@@ -83,6 +95,12 @@ class Glider:
         self.home = (init.lat_deg, init.lon_deg, init.terrain_alt_m)
         self.home_frame = LocalFrame(*self.home)  # the autopilot's local north/east metres
         self.autopilot = autopilot or Autopilot(envelope_for(aircraft, fdm))
+        env = self.autopilot.envelope
+        if not env.airspeed_stall_m_s <= init.airspeed_m_s <= env.airspeed_max_m_s:
+            raise ParameterError(
+                f"initial airspeed {init.airspeed_m_s:g} m/s: expected {aircraft}'s envelope, "
+                f"{env.airspeed_stall_m_s:g}..{env.airspeed_max_m_s:g} m/s"
+            )
         self.control_divisor = control_divisor
         self.ticks = 0
         self.fdm_steps = 0
