@@ -25,7 +25,7 @@ MAY_IMPORT = {
     "testing": ("laws", "adapters", "scenario", "parts", "reproduce", "run"),
 }
 PARTS = ("vehicle", "radio", "agent", "hub")  # each meets the others only over MAVLink or CAN
-SHARED_BY_PARTS = ("clock", "daemon")  # swarmlink.parts.clock and .daemon: every part's loop
+SHARED_BY_PARTS = ("clock", "daemon", "ratelog")  # what every part's loop and endpoint use
 LATE_IMPORTS_ALLOWED = {"pandas"}  # optional (the [parquet] extra), imported where it is needed
 #: the pytest plugin is imported at every pytest start where swarmlink is installed: its fixtures
 #: import the components they start when first used

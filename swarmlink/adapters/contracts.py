@@ -69,11 +69,27 @@ def announce(program: str, **fields: object) -> ReadyLine:
     return line
 
 
-def _write_json(path: Path, data: dict) -> None:
+def write_json(path: Path, data: dict, indent: int | None = None) -> None:
     """Write whole or not at all: a process stopped mid-write must not leave half a file."""
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data))
+    tmp.write_text(json.dumps(data, indent=indent) + ("\n" if indent else ""))
     os.replace(tmp, path)
+
+
+def read_rejections(path: Path) -> dict[str, int] | None:
+    """What a process's ``--counters`` file says it refused, by kind; None if missing or bad."""
+    data = _read_json(Path(path))
+    return None if data is None else _rejected(data)
+
+
+def _rejected(data: dict) -> dict[str, int] | None:
+    rejected = data.get("rejected")
+    if not isinstance(rejected, dict):
+        return None
+    try:
+        return {str(k): int(v) for k, v in rejected.items()}
+    except (TypeError, ValueError):
+        return None
 
 
 def _read_json(path: Path) -> dict | None:
@@ -107,16 +123,23 @@ class HubCounters:
     dropped: np.ndarray
     unknown_datagrams: int = 0  # not from one of the run's agents
     bad_frames: int = 0  # CAN frames that did not decode
+    foreign_datagrams: int = 0  # a unit's system id from another address than its agent's
+    bad_signatures: int = 0  # signing on: unsigned, wrongly signed or replayed packets
 
     @property
     def packet_delivery_ratio(self) -> float:
         return delivery_ratio(self.delivered, self.dropped)
 
     def write(self, path: Path) -> None:
-        _write_json(Path(path), {
+        write_json(Path(path), {
             "delivered": self.delivered.tolist(), "dropped": self.dropped.tolist(),
             "unknown_datagrams": self.unknown_datagrams, "bad_frames": self.bad_frames,
+            "foreign_datagrams": self.foreign_datagrams, "bad_signatures": self.bad_signatures,
         })  # fmt: skip
+
+    def rejections(self) -> dict[str, int]:
+        return {"unknown_sender": self.unknown_datagrams, "foreign_address": self.foreign_datagrams,
+                "bad_signature": self.bad_signatures, "bad_frames": self.bad_frames}
 
     @classmethod
     def read(cls, path: Path, n_units: int) -> HubCounters | None:
@@ -129,7 +152,8 @@ class HubCounters:
         if delivered is None or dropped is None:
             return None
         return cls(delivered.astype(np.int64), dropped.astype(np.int64),
-                   int(data.get("unknown_datagrams", 0)), int(data.get("bad_frames", 0)))
+                   int(data.get("unknown_datagrams", 0)), int(data.get("bad_frames", 0)),
+                   int(data.get("foreign_datagrams", 0)), int(data.get("bad_signatures", 0)))
 
 
 @dataclass(frozen=True)
@@ -139,10 +163,12 @@ class RadioCounters:
     radio_tx: np.ndarray  # RADIO_TX frames sent per unit
     energy_mJ: np.ndarray  # latest RADIO_STATUS energy per unit
     sim_s: float
+    rejected: dict[str, int] = field(default_factory=dict)  # frames it could not use, by kind
 
     def write(self, path: Path) -> None:
-        _write_json(Path(path), {"radio_tx": self.radio_tx.tolist(),
-                                 "energy_mJ": self.energy_mJ.tolist(), "sim_s": self.sim_s})
+        write_json(Path(path), {"radio_tx": self.radio_tx.tolist(),
+                                 "energy_mJ": self.energy_mJ.tolist(), "sim_s": self.sim_s,
+                                 "rejected": self.rejected})
 
     @classmethod
     def read(cls, path: Path, n_units: int) -> RadioCounters | None:
@@ -154,7 +180,7 @@ class RadioCounters:
         sim_s = data.get("sim_s")
         if tx is None or energy is None or not isinstance(sim_s, int | float):
             return None
-        return cls(tx.astype(np.int64), energy, float(sim_s))
+        return cls(tx.astype(np.int64), energy, float(sim_s), _rejected(data) or {})
 
 
 # --- the track rows -------------------------------------------------------------------------------

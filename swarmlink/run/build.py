@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmlink.adapters.mavlink.codec import signing_for
 from swarmlink.adapters.mavlink.transport import Address
 from swarmlink.parts.agent.config import AgentConfig
 from swarmlink.parts.agent.node import Agent
@@ -39,7 +40,7 @@ def vehicles(scn: Scenario, clock: Clock, outs: tuple[Address, ...]) -> list[Sit
     """Every unit's SITL vehicle on ``clock``, streaming to ``outs`` as well as to its peers."""
     return [
         make_node(st, clock, system_id=k + 1, aircraft=scn.units.aircraft,
-                  fdm_rate_hz=FDM_RATE_HZ, outs=outs)
+                  fdm_rate_hz=FDM_RATE_HZ, outs=outs, signing=signing_for(scn.mavlink.signing_key))
         for k, st in enumerate(release_states(scn))
     ]
 
@@ -59,12 +60,15 @@ def hub_argv(scn: Scenario, bus: str, counters: str) -> list[str]:
                          "--counters", counters)
 
 
-def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str) -> list[str]:
+def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str, horizon_s: float,
+                 counters: str) -> list[str]:
     """``swarmlink-sitl`` for unit k, lock-stepped: it waits for the orchestrator's SIM_STEP
     before it flies, so every unit is released at the same sim instant however long the
-    processes took to start."""
+    processes took to start. Its clock is the orchestrator's alone (``out`` is where it streams
+    to and where the steps come from) and ends at ``horizon_s``."""
     flags = {
-        "--instance": k, "--port": 0, "--out": out, "--lat": st.lat_deg, "--lon": st.lon_deg,
+        "--instance": k, "--port": 0, "--out": out, "--clock-from": out.removeprefix("udp:"),
+        "--horizon-s": horizon_s, "--counters": counters, "--lat": st.lat_deg, "--lon": st.lon_deg,
         "--alt-m": st.alt_m, "--terrain-alt-m": st.terrain_alt_m, "--heading-deg": st.heading_deg,
         "--airspeed-m-s": st.airspeed_m_s, "--aircraft": aircraft,
         "--fdm-rate-hz": FDM_RATE_HZ,
@@ -74,12 +78,12 @@ def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str) -> list[str]
 
 
 def agent_argv(
-    scn: Scenario, k: int, vehicle_port: int, hub_port: int, bus: str, tracks: str
+    scn: Scenario, k: int, vehicle_port: int, hub_port: int, bus: str, tracks: str, counters: str
 ) -> list[str]:
     return python_module(
         "swarmlink.parts.agent", *scenario_argv(scn), "--unit", k,
         "--vehicle", f"127.0.0.1:{vehicle_port}", "--hub", f"127.0.0.1:{hub_port}", "--bus", bus,
-        "--tracks", tracks,
+        "--tracks", tracks, "--counters", counters,
     )  # fmt: skip
 
 

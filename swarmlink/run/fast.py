@@ -11,7 +11,7 @@ byte for byte.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,9 +26,10 @@ from swarmlink.parts.radio import host
 from swarmlink.parts.radio.loop import RadioLoop
 from swarmlink.parts.vehicle.loop import VehicleLoop
 from swarmlink.run import build
+from swarmlink.run.interrupts import signal_name
 from swarmlink.run.outputs import Progress, write_outputs
 from swarmlink.run.recording import Recorder, StreamRecorder
-from swarmlink.run.scoring import lost_units, outcome
+from swarmlink.run.scoring import lost_units, outcome, sum_counts
 from swarmlink.scenario import Scenario
 
 HUB: Address = "hub"
@@ -45,7 +46,7 @@ class FastSwarm:
     def __init__(self, scn: Scenario, recorder: Recorder):
         self.scn, self.rec = scn, recorder
         self.clock = StepClock()
-        net = MemoryHub(tap=self._tap)
+        self.net = net = MemoryHub(tap=self._tap)
         wire = MemoryCanNetwork()
         n = scn.n_units
         nodes = build.vehicles(scn, self.clock, outs=(RECORDER,))
@@ -112,21 +113,30 @@ class FastSwarm:
         self.recorder.close()
 
 
-def run_fast(scn: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:
-    """Run ``scn`` in fast mode; Ctrl-C stops it where it is, scored and written as recorded."""
+def run_fast(scn: Scenario, out_dir: Path, progress: bool = True,
+             warnings: Sequence[str] = ()) -> dict[str, Any]:
+    """Run ``scn`` in fast mode; Ctrl-C (or SIGTERM, SIGHUP: :class:`Interrupted`) stops it where
+    it is, scored and written as recorded."""
     rec = Recorder(out_dir, scn)
     swarm = FastSwarm(scn, rec)
     bar = Progress(scn, progress)
-    interrupted = False
+    interrupted: str | None = None
     try:
         duration = swarm.run(bar)
-    except KeyboardInterrupt:  # Ctrl-C: stop here; score and write what was recorded
-        interrupted, duration = True, swarm.t_s
+    except KeyboardInterrupt as stop:  # Ctrl-C: stop here; score and write what was recorded
+        interrupted, duration = signal_name(stop), swarm.t_s
     finally:
         bar.close()
         swarm.close()
         rec.close()
     lost = lost_units(rec, swarm.dead)
-    result = outcome(scn, rec, swarm.hub.counters(), duration, lost, interrupted=interrupted)
+    hub = swarm.hub.counters()
+    rejected = {
+        "sitl": sum_counts(v.node.endpoint.rejections() for v in swarm.vehicles),
+        "agent": sum_counts(a.rejections() for a in swarm.agents),
+        "hub": hub.rejections(),
+        "radio": {"undecodable": rec.can_log.undecodable},
+    }
+    result = outcome(scn, rec, hub, duration, lost, interrupted, warnings, rejected)
     write_outputs(scn, rec, result, out_dir)
     return result

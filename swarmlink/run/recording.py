@@ -16,7 +16,7 @@ from pathlib import Path
 
 from swarmlink.adapters.can.record import CanLog
 from swarmlink.adapters.contracts import TickRecord
-from swarmlink.adapters.mavlink.codec import DatagramParser
+from swarmlink.adapters.mavlink.codec import DatagramParser, signing_for
 from swarmlink.adapters.mavlink.messages import GlobalPosition, parse_touchdown
 from swarmlink.adapters.mavlink.transport import Address, Transport
 from swarmlink.parts.clock import Clock
@@ -53,7 +53,8 @@ class Recorder:
         self.out_dir = out_dir
         out_dir.mkdir(parents=True, exist_ok=True)
         self.n = scn.n_units
-        self.watch = [UnitWatch() for _ in range(self.n)]
+        signing = signing_for(scn.mavlink.signing_key)
+        self.watch = [UnitWatch(DatagramParser(signing)) for _ in range(self.n)]
         self.tlog = open(out_dir / "flight.tlog", "wb") if scn.outputs.tlog else None
         log_path = out_dir / "can.blf" if scn.outputs.can_log and can_log else None
         self.can_log = CanLog(log_path, self.n)

@@ -6,6 +6,7 @@ Byte-identical for the same scenario and seed in fast mode: everything rounded, 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
@@ -72,12 +73,17 @@ def outcome(
     hub: HubCounters | None,
     duration_s: float,
     lost: list[int],
-    interrupted: bool = False,
+    interrupted: str | None = None,
+    warnings: Sequence[str] = (),
+    rejected: dict[str, dict[str, int] | None] | None = None,
 ) -> dict[str, Any]:
     """The scored run. ``hub``: the swarm network's counters (None: its process died unrecorded,
-    so delivery is unknown). ``interrupted`` (Ctrl-C): the run stopped at ``duration_s`` as a time
-    limit would stop it, so units still in the air have no touchdown and count as lost; the
-    outcome says so with ``interrupted_at_s``."""
+    so delivery is unknown). ``interrupted`` (the signal's name, SIGINT for Ctrl-C): the run
+    stopped at ``duration_s`` as a time limit would stop it, so units still in the air have no
+    touchdown and count as lost; the outcome says so with ``interrupted_at_s`` and
+    ``interrupted_by``. ``warnings``: what the preflight said of the scenario. ``rejected``: what each
+kind of process refused (bad bytes, forged senders, foreign clock steps), by kind, summed over
+units; None for a process whose counters are missing."""
     units, deployed = _units(scn, rec, lost)
     m: dict[str, Any] = {"units_deployed": len(deployed), "units_lost": len(lost)}
     inside = [u["inside"] for u in units if u["touchdown"] is not None]
@@ -96,8 +102,11 @@ def outcome(
     result: dict[str, Any] = {
         "scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()
     }
+    result["warnings"] = list(warnings)
+    result["rejected"] = dict(rejected or {})
     if interrupted:
         result["interrupted_at_s"] = _r(duration_s, 3)
+        result["interrupted_by"] = interrupted
     return result
 
 
@@ -170,6 +179,17 @@ def _stage_switch(rec: Recorder, scn: Scenario) -> tuple[float, float]:
     return t, float(np.mean(alts)) if alts else math.nan
 
 
+
+
+def sum_counts(counts: Iterable[dict[str, int] | None]) -> dict[str, int] | None:
+    """Counters by kind summed over processes; None if any process left none (it died unwritten)."""
+    total: dict[str, int] = {}
+    for c in counts:
+        if c is None:
+            return None
+        for k, v in c.items():
+            total[k] = total.get(k, 0) + v
+    return total
 
 
 def lost_units(rec: Recorder, dead: set[int]) -> list[int]:

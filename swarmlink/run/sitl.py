@@ -13,7 +13,9 @@ is stopped.
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,22 +23,27 @@ from typing import Any
 import numpy as np
 
 from swarmlink.adapters.can.bus import remote_spec
-from swarmlink.adapters.contracts import HubCounters, RadioCounters, read_agent_track
-from swarmlink.adapters.mavlink.codec import Encoder
+from swarmlink.adapters.contracts import (
+    HubCounters,
+    RadioCounters,
+    read_agent_track,
+    read_rejections,
+)
+from swarmlink.adapters.mavlink.codec import SIGNING_ENV, Encoder, signing_for
 from swarmlink.adapters.mavlink.messages import sim_step
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.clock import WallClock
 from swarmlink.run import build
 from swarmlink.run.children import Supervisor
+from swarmlink.run.interrupts import signal_name
 from swarmlink.run.outputs import Progress, write_outputs
 from swarmlink.run.recording import Recorder, StreamRecorder
-from swarmlink.run.scoring import keeping_up, lost_units, outcome
+from swarmlink.run.scoring import keeping_up, lost_units, outcome, sum_counts
 from swarmlink.scenario import Scenario
 
 STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
 LISTEN_S = 0.01  # longest wait (real s) for the vehicles' streams between steps
 GCS_IDS = (255, 190)  # the orchestrator speaks as a ground station (MAVProxy's ids)
-STALE_OUTPUTS = ("hub.json", "radio.json")  # a child killed before writing must not leave these
 
 
 @dataclass
@@ -58,7 +65,7 @@ class Flight:
             self.rec, self.listener, {("127.0.0.1", p): k for k, p in self.sitl_port.items()},
             self.clock, stamp=time.time,
         )  # fmt: skip
-        self._enc = Encoder(*GCS_IDS)
+        self._enc = Encoder(*GCS_IDS, signing_for(self.scn.mavlink.signing_key))
         self._next_step = 0.0
 
     def fly(self, progress: Progress) -> float:
@@ -91,6 +98,9 @@ class Flight:
                 self.dead.add(int(c.name.split("-")[1]) - 1)
 
 
+HORIZON_SLACK_S = 1.0  # the SITLs' clocks end this far past the time limit (the last step's)
+
+
 def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport) -> dict[int, int]:
     """Every child, in order; returns each unit's SITL port."""
     spec = remote_spec(int(sup.start("canbus", build.bus_argv()).ready["port"]))
@@ -99,11 +109,14 @@ def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport
     out = f"udp:127.0.0.1:{listener.local_address[1]}"
     sitl_port = {}
     for k, st in enumerate(build.release_states(scn)):
-        c = sup.start(f"sitl-{k + 1}", build.vehicle_argv(k, st, out, scn.units.aircraft))
+        argv = build.vehicle_argv(k, st, out, scn.units.aircraft, scn.time_limit_s + HORIZON_SLACK_S,
+                                  str(out_dir / f"sitl-{k + 1}.json"))
+        c = sup.start(f"sitl-{k + 1}", argv)
         sitl_port[k] = c.ready.address("udp")[1]
     for k, port in sitl_port.items():
         tracks = str(out_dir / f"agent-{k + 1}.csv")
-        sup.start(f"agent-{k + 1}", build.agent_argv(scn, k, port, hub_port, spec, tracks))
+        counters = str(out_dir / f"agent-{k + 1}.json")
+        sup.start(f"agent-{k + 1}", build.agent_argv(scn, k, port, hub_port, spec, tracks, counters))
     can_log = str(out_dir / "can.blf") if scn.outputs.can_log else None
     sup.start("radiohost", build.radiohost_argv(scn, spec, can_log, str(out_dir / "radio.json")))
     return sitl_port
@@ -114,40 +127,40 @@ def run_sitl(
     out_dir: Path,
     progress: bool = True,
     kill_sitl_at: dict[int, float] | None = None,
+    warnings: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Run ``scn`` as real processes. ``kill_sitl_at`` {unit: sim s} kills those SITLs mid-run
     (fault injection for tests and drills). Ctrl-C during start-up re-raises (nothing flew);
     during the flight it stops the children, then scores and writes what was recorded."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "logs").mkdir(exist_ok=True)
-    for stale in STALE_OUTPUTS:
-        (out_dir / stale).unlink(missing_ok=True)
-    sup = Supervisor(out_dir / "logs")
+    (out_dir / "logs").mkdir(parents=True, exist_ok=True)
+    key = scn.mavlink.signing_key  # to the children in their environment, never on a command line
+    env = {**os.environ, SIGNING_ENV: key} if key and SIGNING_ENV not in os.environ else None
+    sup = Supervisor(out_dir / "logs", env)
     rec = Recorder(out_dir, scn, can_log=False)  # the radio host writes can.blf at the source
     listener = UdpTransport()  # the SITLs' streams (--out), and where our SIM_STEPs come from
     bar = Progress(scn, progress)
     flight: Flight | None = None
-    interrupted = False
+    interrupted: str | None = None
     try:
         ports = _start(scn, out_dir, sup, listener)
         flight = Flight(scn, sup, rec, listener, ports, dict(kill_sitl_at or {}))
         flight.fly(bar)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         if flight is None:
             raise  # during start-up: nothing flew yet
-        interrupted = True
+        interrupted = signal_name(stop)
     finally:
         bar.close()
         sup.stop_all()
         listener.close()
         rec.close()
     assert flight is not None  # any failure before the flight has raised
-    return _score(scn, out_dir, rec, sup, flight, interrupted)
+    return _score(scn, out_dir, rec, sup, flight, interrupted, warnings)
 
 
 def _score(
     scn: Scenario, out_dir: Path, rec: Recorder, sup: Supervisor, flight: Flight,
-    interrupted: bool,
+    interrupted: str | None, warnings: Sequence[str],
 ) -> dict[str, Any]:  # fmt: skip
     """What the children left (tracks, counters), scored like fast mode, plus the sitl figures."""
     for k in range(scn.n_units):
@@ -158,7 +171,16 @@ def _score(
     radio = RadioCounters.read(out_dir / "radio.json", scn.n_units)
     rec.can_log.fill(radio)  # energy and packets, before scoring
     hub = HubCounters.read(out_dir / "hub.json", scn.n_units)
-    result = outcome(scn, rec, hub, flight.t_s, lost_units(rec, flight.dead), interrupted)
+    rejected = {
+        "sitl": sum_counts(read_rejections(out_dir / f"sitl-{k + 1}.json")
+                           for k in range(scn.n_units)),
+        "agent": sum_counts(read_rejections(out_dir / f"agent-{k + 1}.json")
+                            for k in range(scn.n_units)),
+        "hub": None if hub is None else hub.rejections(),
+        "radio": None if radio is None else radio.rejected,
+    }
+    result = outcome(scn, rec, hub, flight.t_s, lost_units(rec, flight.dead), interrupted,
+                     warnings, rejected)
     result["events"] = sup.events
     rtf = [w.real_time_factor for w in rec.watch if np.isfinite(w.real_time_factor)]
     result["sitl"] = {

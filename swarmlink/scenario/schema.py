@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-from dataclasses import dataclass, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
@@ -125,6 +125,18 @@ class OutputsSpec:
 
 
 @dataclass(frozen=True)
+class MavlinkSpec:
+    """MAVLink 2 signing of the swarm's links: off when the passphrase is empty (the default).
+    The passphrase never leaves the process in a file: ``outcome.json`` says only ``signing``."""
+
+    signing_key: str = field(default="", repr=False)
+
+    @property
+    def signing(self) -> bool:
+        return bool(self.signing_key)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A resolved scenario: every default filled in, every path absolute."""
 
@@ -140,6 +152,7 @@ class Scenario:
     controller: ControllerSpec
     radio: RadioSpec
     outputs: OutputsSpec
+    mavlink: MavlinkSpec
     source: str  # file path, or "<default>"
 
     @property
@@ -341,6 +354,8 @@ def split_units(total: int, counts: list[int]) -> list[int]:
 def jsonable(value: Any) -> Any:
     if isinstance(value, LocalFrame):
         return {"lat_deg": value.lat0_deg, "lon_deg": value.lon0_deg, "alt_m": value.alt0_m}
+    if isinstance(value, MavlinkSpec):  # the passphrase is a secret: say only whether it is set
+        return {"signing": value.signing}
     if is_dataclass(value) and not isinstance(value, type):
         out = {
             f.name: jsonable(getattr(value, f.name))

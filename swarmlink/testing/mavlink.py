@@ -10,6 +10,7 @@ machine allows and gives the same answer on a loaded one.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 
 from pymavlink import mavutil
 
-from swarmlink.adapters.mavlink.codec import mavlink
+from swarmlink.adapters.mavlink.codec import SIGNING_ENV, Signing, mavlink
 from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
 from swarmlink.laws.geo import LocalFrame
 from swarmlink.parts.vehicle.airframe import InitialState
@@ -38,12 +39,18 @@ class Station:
     def __init__(
         self, port: int, host: str = "127.0.0.1", source_system: int = GCS_SYSTEM,
         source_component: int = GCS_COMPONENT, target_system: int = 1, lockstep: bool = False,
-        speedup: float = 1.0,
+        speedup: float = 1.0, signing: Signing | None = None,
     ):  # fmt: skip
+        # MAVLink 2, as MAVProxy speaks by default: pymavlink picks its wire version from the
+        # environment, and MAVLink 1 cannot carry a signature
+        os.environ.setdefault("MAVLINK20", "1")
+        mavutil.set_dialect("common")
         self.conn = mavutil.mavlink_connection(
             f"udpout:{host}:{port}", source_system=source_system,
             source_component=source_component, dialect="common",
         )  # fmt: skip
+        if signing is not None:  # pymavlink's own signing, as MAVProxy's "signing setup" does
+            self.conn.setup_signing(signing.key, sign_outgoing=True, link_id=signing.link_id)
         self.target_system, self.lockstep, self.speedup = target_system, lockstep, speedup
         self.sim_time_s: float | None = None  # the vehicle's latest time_boot_ms, in seconds
         self._inbox: deque[mavlink.MAVLink_message] = deque()  # read while stepping, not yet waited for
@@ -141,7 +148,8 @@ class Station:
                 if m is None:
                     continue
                 self._note_time(m)
-                if m.get_type() == "COMMAND_ACK" and m.command == MAV_CMD_SIM_STEP:
+                if (m.get_type() == "COMMAND_ACK" and m.command == MAV_CMD_SIM_STEP
+                        and m.target_system in (0, self.conn.mav.srcSystem)):
                     if m.result != M.MAV_RESULT_ACCEPTED:
                         raise AssertionError(f"SIM_STEP({t_s}) refused: result {m.result}")
                     return seen
@@ -182,10 +190,12 @@ def start_sitl(
     out: Sequence[str] = (),
     args: Sequence[object] = (),
     station: bool = True,
+    signing_passphrase: str | None = None,
 ) -> Sitl:
     """``swarmlink-sitl`` on an OS-chosen port (system id ``instance + 1``), released at
     ``release`` (the SITL's default spot when None); ``out`` adds ``--out udp:HOST:PORT`` streams
-    and ``args`` any other flag of the command."""
+    and ``args`` any other flag of the command. ``signing_passphrase``: the SITL signs and
+    requires MAVLink 2 signatures with that key, and so does its station."""
     argv: list[object] = ["--port", 0, "--instance", instance, "--speedup", speedup]
     if lockstep:
         argv.append("--lockstep")
@@ -195,11 +205,13 @@ def start_sitl(
                  "--airspeed-m-s", release.airspeed_m_s]
     for o in out:
         argv += ["--out", o]
-    child = processes.module("sitl", "swarmlink.parts.vehicle", *argv, *args)
+    env = None if signing_passphrase is None else {**os.environ, SIGNING_ENV: signing_passphrase}
+    child = processes.module("sitl", "swarmlink.parts.vehicle", *argv, *args, env=env)
     address = child.ready.address("udp")
     sysid = int(child.ready["sysid"])
-    st = (Station(address[1], address[0], target_system=sysid, lockstep=lockstep, speedup=speedup)
-          if station else None)
+    signing = None if signing_passphrase is None else Signing.from_passphrase(signing_passphrase)
+    st = (Station(address[1], address[0], target_system=sysid, lockstep=lockstep, speedup=speedup,
+                  signing=signing) if station else None)
     return Sitl(child, address, sysid, st)
 
 

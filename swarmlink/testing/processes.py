@@ -14,15 +14,18 @@ class Processes:
         self.log_dir = Path(log_dir)
         self.started: list[Child] = []
 
-    def start(self, name: str, argv: list[str], startup_s: float = STARTUP_S) -> Child:
-        """``argv`` as a child named ``name``, returned once it has announced itself."""
-        child = Child(name, argv, self.log_dir / f"{name}-{len(self.started)}.log", startup_s)
+    def start(self, name: str, argv: list[str], startup_s: float = STARTUP_S,
+              env: dict[str, str] | None = None) -> Child:
+        """``argv`` as a child named ``name``, returned once it has announced itself; ``env``
+        its environment (None: this process's)."""
+        child = Child(name, argv, self.log_dir / f"{name}-{len(self.started)}.log", startup_s, env)
         self.started.append(child)
         return child
 
-    def module(self, name: str, module: str, *args: object) -> Child:
+    def module(self, name: str, module: str, *args: object,
+               env: dict[str, str] | None = None) -> Child:
         """``python -m module args...`` in this interpreter."""
-        return self.start(name, python_module(module, *args))
+        return self.start(name, python_module(module, *args), env=env)
 
     def close(self) -> None:
         """SIGTERM to every child still running (last started first), SIGKILL if it lingers."""

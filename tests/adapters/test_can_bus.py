@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import can
@@ -102,3 +103,21 @@ def test_memory_network_is_a_wire_with_filters_applied_on_delivery():
         b.shutdown()
     with pytest.raises(can.CanOperationError):
         radios.send(pos)
+
+
+def test_the_bus_server_runs_no_periodic_task_a_client_asks_for(swarmlink_can_bus):
+    """One request with a 1 µs period once made the server push 178 286 frames in 6 s."""
+    sender, watch = swarmlink_can_bus.open(), swarmlink_can_bus.open()
+    task = sender.send_periodic(encode("RADIO_POSITION", 9, x_m=1.0, y_m=2.0, z_m=3.0), 1e-6,
+                                duration=1.0)
+    deadline = time.monotonic() + 2.0
+    flood = 0
+    while time.monotonic() < deadline:
+        if watch.recv(timeout=0.1) is not None:
+            flood += 1
+    task.stop()
+    assert flood == 0
+    # the server still carries what a client sends itself
+    sender.send(encode("RADIO_POSITION", 9, x_m=4.0, y_m=5.0, z_m=6.0))
+    got = watch.recv(timeout=10.0)
+    assert got is not None and decode(got)["x_m"] == 4.0

@@ -18,18 +18,21 @@ order, without the virtual bus's copy of every frame for every receiver.
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections import deque
 from collections.abc import Sequence
 
 import can
 from can_remote import RemoteServer
-from can_remote.websocket import WebsocketClosed
+from can_remote.server import ClientRequestHandler, RemoteServerProtocol
+from can_remote.websocket import WebSocket, WebsocketClosed, get_accept_key
 
 from swarmlink.adapters.can import FRAME_ID_MASK, frame_id
 from swarmlink.errors import ParameterError
 
 INTERFACES = ("virtual", "remote", "socketcan")
+log = logging.getLogger(__name__)
 SERVER_CHANNEL = "swarmlink"  # the server-side virtual channel every remote client joins
 LOOPBACK = "127.0.0.1"
 # What a bus raises when its transport goes away (server killed, socket reset): the peer is dead
@@ -90,14 +93,58 @@ def receive_filters(names: Sequence[str]) -> list[dict[str, int | bool]]:
     ]
 
 
+class _NoPeriodicProtocol(RemoteServerProtocol):
+    """A client's connection that takes frames but no ``periodic_start``: python-can-remote would
+    run a send task at any period a client asks (1 µs: 178 286 frames in 6 s), and no node of
+    ours sends periodically through the server. The client gets an error event; it is logged."""
+
+    refused = 0
+
+    def recv(self, timeout: float | None = None) -> object:
+        event = super().recv(timeout)
+        kind = event.get("type") if isinstance(event, dict) else None
+        if kind == "periodic_start":
+            type(self).refused += 1
+            log.warning("bus server: periodic_start from a client refused (%d so far)",
+                        type(self).refused)
+            self.send_error("periodic_start is refused by this bus server; send frames yourself")
+            return None  # the server's receive loop skips it
+        if kind == "periodic_stop":  # of a task never started: python-can-remote would raise
+            return None
+        return event
+
+
+class _Handler(ClientRequestHandler):
+    def start_websocket(self) -> None:
+        """python-can-remote's own handshake, with :class:`_NoPeriodicProtocol` for the client."""
+        self.send_response(101)
+        self.send_header("Upgrade", "WebSocket")
+        self.send_header("Connection", "Upgrade")
+        self.send_header("Sec-WebSocket-Accept", get_accept_key(self.headers["Sec-WebSocket-Key"]))
+        offered = [p.strip() for p in self.headers.get("Sec-WebSocket-Protocol", "can.json.v1")
+                   .split(",")]
+        chosen = "can.binary+json.v1" if "can.binary+json.v1" in offered else "can.json.v1"
+        self.send_header("Sec-WebSocket-Protocol", chosen)
+        self.end_headers()
+        protocol = _NoPeriodicProtocol(self.server.config, WebSocket(None, chosen, sock=self.request))
+        self.server.clients.append(protocol)
+        try:
+            protocol.run()
+        finally:
+            self.server.clients.remove(protocol)
+
+
 def make_server(host: str = LOOPBACK, port: int = 0) -> RemoteServer:
     """A python-can-remote server (not yet serving) bound to host:port; port 0 = OS-chosen.
 
-    Read the bound port from ``server.server_port``; run it with ``serve_forever()``.
+    Read the bound port from ``server.server_port``; run it with ``serve_forever()``. Clients may
+    not start periodic send tasks on it (:class:`_NoPeriodicProtocol`).
     """
     if not (0 <= port <= 65535):
         raise ParameterError(f"port={port}: expected 0..65535")
-    return RemoteServer(host, port, channel=SERVER_CHANNEL, interface="virtual")
+    server = RemoteServer(host, port, channel=SERVER_CHANNEL, interface="virtual")
+    server.RequestHandlerClass = _Handler
+    return server
 
 
 def remote_spec(port: int, host: str = LOOPBACK) -> str:

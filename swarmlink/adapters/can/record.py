@@ -71,6 +71,7 @@ class CanLog:
         self.n = n_units
         self.energy_mJ = np.zeros(n_units)  # latest RADIO_STATUS per unit
         self.radio_tx = np.zeros(n_units, np.int64)  # RADIO_TX frames per unit (keeping up)
+        self.undecodable = 0  # frames read off the bus that no DBC message decodes
 
     def on_frame(self, msg: can.Message) -> None:
         if self.writer is not None:
@@ -82,6 +83,7 @@ class CanLog:
         try:
             f = decode(msg)
         except ProtocolError:
+            self.undecodable += 1
             return
         if not 1 <= f.node_id <= self.n:
             return
@@ -91,7 +93,8 @@ class CanLog:
             self.radio_tx[f.node_id - 1] += 1
 
     def counters(self, sim_s: float) -> RadioCounters:
-        return RadioCounters(self.radio_tx.copy(), self.energy_mJ.copy(), sim_s)
+        return RadioCounters(self.radio_tx.copy(), self.energy_mJ.copy(), sim_s,
+                             {"undecodable": self.undecodable})
 
     def fill(self, counters: RadioCounters | None) -> None:
         """Take another process's counters; None (it died unrecorded): the energy is unknown

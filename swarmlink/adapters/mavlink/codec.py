@@ -5,9 +5,18 @@ peer's own pymavlink parser (``robust_parsing``: junk becomes ``BAD_DATA`` inste
 counts every rejected piece -- junk bytes, a bad CRC, a message id outside the dialect (its CRC
 cannot be checked), a packet cut short at the end of the datagram -- and drops the partial tail so
 the next datagram starts clean.
+
+MAVLink 2 signing (mavlink.io "Message signing") is optional: an :class:`Encoder` given a
+:class:`Signing` signs every packet, and a :class:`DatagramParser` given one rejects every packet
+that is unsigned, signed with another key or replayed (counted in ``bad_signatures`` too).
 """
 
 from __future__ import annotations
+
+import hashlib
+import os
+import time
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -27,15 +36,61 @@ def source_system(data: bytes) -> int | None:
     return None
 
 
-class Encoder:
-    """Packs messages as MAVLink 2 from one (system, component), keeping the sequence number."""
+SIGNING_ENV = "SWARMLINK_SIGNING_KEY"  # a passphrase; its SHA-256 is the key, as MAVProxy derives it
+SIGNING_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01T00:00:00Z: the signing timestamp's origin
 
-    def __init__(self, system_id: int, component_id: int):
+
+@dataclass(frozen=True)
+class Signing:
+    """A MAVLink 2 signing key (32 bytes) and the link id this end signs with."""
+
+    key: bytes
+    link_id: int = 0
+
+    def __post_init__(self) -> None:
+        if len(self.key) != 32:
+            raise ParameterError(f"signing key: expected 32 bytes, got {len(self.key)}")
+        if not 0 <= self.link_id <= 255:
+            raise ParameterError(f"signing link_id: expected 0..255, got {self.link_id}")
+
+    @classmethod
+    def from_passphrase(cls, passphrase: str, link_id: int = 0) -> Signing:
+        """The key MAVProxy's ``signing setup PASSPHRASE`` makes: SHA-256 of the passphrase."""
+        if not passphrase:
+            raise ParameterError("signing passphrase: expected a non-empty string")
+        return cls(hashlib.sha256(passphrase.encode("utf-8")).digest(), link_id)
+
+    def __repr__(self) -> str:  # never print the key
+        return f"Signing(key=<{len(self.key)} bytes>, link_id={self.link_id})"
+
+
+def signing_for(scenario_key: str = "") -> Signing | None:
+    """The passphrase in :data:`SIGNING_ENV`, else the scenario's, as a Signing; None if neither
+    is set (signing off). The environment wins, so a key can stay out of scenario files."""
+    text = os.environ.get(SIGNING_ENV) or scenario_key
+    return Signing.from_passphrase(text) if text else None
+
+
+def signing_timestamp(unix_s: float) -> int:
+    """MAVLink's signing timestamp: 10 µs units since 2015-01-01 (never negative)."""
+    return max(0, int((unix_s - SIGNING_EPOCH_UNIX_S) * 100_000))
+
+
+class Encoder:
+    """Packs messages as MAVLink 2 from one (system, component), keeping the sequence number;
+    signed with ``signing`` when given (its timestamp starts at ``unix_s``, default now)."""
+
+    def __init__(self, system_id: int, component_id: int, signing: Signing | None = None,
+                 unix_s: float | None = None):
         if not 1 <= system_id <= 255:
             raise ParameterError(f"system_id must be in 1..255, got {system_id!r}")
         if not 0 <= component_id <= 255:
             raise ParameterError(f"component_id must be in 0..255, got {component_id!r}")
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        if signing is not None:
+            sg = self.mav.signing
+            sg.secret_key, sg.link_id, sg.sign_outgoing = signing.key, signing.link_id, True
+            sg.timestamp = signing_timestamp(time.time() if unix_s is None else unix_s)
         self.packets = 0
 
     @property
@@ -55,13 +110,17 @@ class Encoder:
 
 
 class DatagramParser:
-    """Decodes datagrams from one peer; bad input is counted in ``rejected``, never raised."""
+    """Decodes datagrams from one peer; bad input is counted in ``rejected``, never raised.
+    With ``signing``, only packets signed with its key pass (the others: ``bad_signatures``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, signing: Signing | None = None) -> None:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = True
+        if signing is not None:  # no allow_unsigned_callback: unsigned packets are refused
+            self._mav.signing.secret_key = signing.key
         self.accepted = 0
         self.rejected = 0
+        self.bad_signatures = 0
         self.last_error = ""
 
     def feed(self, data: bytes) -> list[mavlink.MAVLink_message]:
@@ -75,7 +134,9 @@ class DatagramParser:
             return good
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
-                self._reject(str(getattr(msg, "reason", "bad data")))
+                reason = str(getattr(msg, "reason", "bad data"))
+                self.bad_signatures += "signature" in reason
+                self._reject(reason)
             elif isinstance(msg, mavlink.MAVLink_unknown):  # id outside our dialect: no CRC check
                 self._reject(f"unknown message id {msg.get_msgId()}")
             else:

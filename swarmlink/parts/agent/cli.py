@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import socket
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from swarmlink.adapters.can.bus import open_bus
-from swarmlink.adapters.contracts import AgentTrackWriter
+from swarmlink.adapters.contracts import AgentTrackWriter, write_json
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.agent.config import AgentConfig
 from swarmlink.parts.agent.loop import NO_FIX_WAIT_S, AgentLoop
@@ -30,8 +31,12 @@ from swarmlink.scenario.args import add_scenario_args, scenario_from
 
 
 def hostport(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` with the host resolved, so it compares equal to where datagrams come from."""
     host, _, port = text.rpartition(":")
-    return host or "127.0.0.1", int(port)
+    try:
+        return socket.gethostbyname(host or "127.0.0.1"), int(port)
+    except (OSError, ValueError) as err:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected HOST:PORT ({err})") from None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -43,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--hub", type=hostport, default=None, help="HOST:PORT of the swarm hub")
     p.add_argument("--bus", default=None, help="python-can bus spec of the radio layer")
     p.add_argument("--tracks", default=None, help="write one CSV row per controller tick here")
+    p.add_argument("--counters", default=None,
+                   help="JSON file written at exit: what this agent refused, by kind")
     return p
 
 
@@ -61,11 +68,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         loop = AgentLoop(agent, vehicle, args.vehicle, swarm, args.hub, bus,
                          FollowClock(WallClock(scn.speedup)), tracks.write if tracks else None,
                          bus_name=f"bus {args.bus}")
-        return loop, {"unit": args.unit, "sysid": agent.cfg.system_id}
+        (vh, vp), (sh, sp) = vehicle.local_address, swarm.local_address
+        return loop, {"unit": args.unit, "sysid": agent.cfg.system_id,
+                      "vehicle_udp": f"{vh}:{vp}", "swarm_udp": f"{sh}:{sp}"}
 
     def finish(loop: AgentLoop) -> None:
         if tracks is not None:
             tracks.close()
+        if args.counters:
+            write_json(Path(args.counters), {"rejected": loop.rejections()})
 
     return run_daemon("swarmlink-agent", build, finish=finish, max_wait_s=NO_FIX_WAIT_S)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from swarmlink.adapters.mavlink.codec import Signing, signing_for
 from swarmlink.errors import ParameterError
 from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import Area, check_step
@@ -30,6 +31,7 @@ class AgentConfig:
     controller: ControllerSpec
     airspeed_m_s: float  # asked of the vehicle when guided
     obstacles: tuple[Contour, ...] = ()
+    signing: Signing | None = None  # MAVLink 2 signing of its links (docs: README, security)
 
     def __post_init__(self) -> None:
         n = len(self.assignment)
@@ -62,6 +64,7 @@ class AgentConfig:
             controller=scn.controller,
             airspeed_m_s=scn.units.airspeed_m_s,
             obstacles=tuple(scn.obstacle_contours()),
+            signing=signing_for(scn.mavlink.signing_key),
         )
 
     @property

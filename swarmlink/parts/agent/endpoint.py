@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, Signing, mavlink
 from swarmlink.adapters.mavlink.messages import (
     AttitudeTarget,
     GlobalPosition,
@@ -67,11 +67,12 @@ SwarmEvent = PeerPosition | PeerReference | PeerStage
 class AgentEndpoint:
     """MAVLink 2 endpoint of one unit's agent (system ``system_id``, component COMP_AGENT)."""
 
-    def __init__(self, system_id: int, n_units: int, airspeed_m_s: float):
+    def __init__(self, system_id: int, n_units: int, airspeed_m_s: float,
+                 signing: Signing | None = None):
         self.system_id, self.n_units = system_id, n_units
-        self.encoder = Encoder(system_id, COMP_AGENT)
-        self.vehicle_parser = DatagramParser()
-        self.swarm_parser = DatagramParser()
+        self.encoder = Encoder(system_id, COMP_AGENT, signing)
+        self.vehicle_parser = DatagramParser(signing)
+        self.swarm_parser = DatagramParser(signing)
         self.rejected_peer_msgs = 0
         self.last_setpoint: bytes | None = None
         self._forward: list[bytes] = []

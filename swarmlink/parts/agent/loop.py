@@ -5,7 +5,9 @@ The clock is a :class:`~swarmlink.parts.clock.FollowClock` of the vehicle's ``ti
 on by the base clock between reports (wall × speedup in a process, fast mode's step clock), so a
 silent vehicle ages and every agent of a run ticks on the sim time its vehicle flies on. A tick
 that comes late is followed by the next a period later, not at once. A dead bus does not stop the
-controller: the radio's position just stops going out.
+controller: the radio's position just stops going out. Datagrams on the vehicle link that do not
+come from the vehicle's address are dropped and counted (``vehicle_foreign``): a forged
+EXTENDED_SYS_STATE must not land the unit, a forged position must not move its clock.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from swarmlink.adapters.contracts import TickRecord
 from swarmlink.adapters.mavlink.transport import Address, Transport, wait_readable
 from swarmlink.parts.agent.node import Agent, TickOutput
 from swarmlink.parts.clock import FollowClock
+from swarmlink.parts.ratelog import RateLimitedLog
 
 log = logging.getLogger(__name__)
 
@@ -48,13 +51,22 @@ class AgentLoop:
         self.bus, self.bus_name = bus, bus_name  # bus_name for messages
         self._next_tick_s = 0.0
         self._next_hello_s = -float("inf")  # base clock
+        #: datagrams on the vehicle link from anywhere but ``vehicle_address``: dropped, counted
+        self.vehicle_foreign = 0
+        self.log = RateLimitedLog(log)
 
     def poll(self) -> float:
         agent, clock = self.agent, self.clock
         if clock.base.now_s() >= self._next_hello_s:
             self.vehicle.send(agent.hello(), self.vehicle_address)
             self._next_hello_s = clock.base.now_s() + HELLO_PERIOD_S
-        for data, _ in self.vehicle.drain(MAX_DRAIN):
+        for data, addr in self.vehicle.drain(MAX_DRAIN):
+            if addr != self.vehicle_address:  # only the vehicle speaks for the vehicle
+                self.vehicle_foreign += 1
+                self.log.warn("vehicle_foreign", clock.base.now_s(),
+                              f"datagram from {addr!r} on the vehicle link dropped: the vehicle is "
+                              f"{self.vehicle_address!r} ({self.vehicle_foreign} so far)")
+                continue
             agent.on_vehicle(data, clock.now_s())
             if agent.own is not None:
                 clock.heard(agent.own.time_boot_ms / 1000.0)
@@ -87,6 +99,14 @@ class AgentLoop:
                 self.bus = None
         if self.record is not None and out.record is not None:
             self.record(out.record)
+
+    def rejections(self) -> dict[str, int]:
+        """Everything refused so far, by kind: what ``--counters`` writes at exit."""
+        ep = self.agent.endpoint
+        bad_sig = ep.vehicle_parser.bad_signatures + ep.swarm_parser.bad_signatures
+        return {"vehicle_foreign": self.vehicle_foreign, "peer_msgs": ep.rejected_peer_msgs,
+                "undecodable": ep.vehicle_parser.rejected + ep.swarm_parser.rejected - bad_sig,
+                "bad_signature": bad_sig}
 
     def wait(self, timeout_s: float) -> None:
         wait_readable([self.vehicle, self.swarm], timeout_s)

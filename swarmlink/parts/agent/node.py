@@ -39,7 +39,8 @@ class TickOutput:
 class Agent:
     def __init__(self, cfg: AgentConfig):
         self.cfg = cfg
-        self.endpoint = AgentEndpoint(cfg.system_id, len(cfg.assignment), cfg.airspeed_m_s)
+        self.endpoint = AgentEndpoint(cfg.system_id, len(cfg.assignment), cfg.airspeed_m_s,
+                                      cfg.signing)
         self.controller = Controller(cfg)
         self._next_radio_s = 0.0
 

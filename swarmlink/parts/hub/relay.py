@@ -17,7 +17,7 @@ import numpy as np
 
 from swarmlink.adapters.can import decode as can_decode
 from swarmlink.adapters.contracts import HubCounters
-from swarmlink.adapters.mavlink.codec import DatagramParser
+from swarmlink.adapters.mavlink.codec import DatagramParser, Signing, signing_for
 from swarmlink.adapters.mavlink.messages import GlobalPosition
 from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.laws.geo import LocalFrame
@@ -33,6 +33,7 @@ class HubConfig:
     link_timeout_s: float = 3.0  # an RSSI verdict older than this no longer holds the link up
     use_radio: bool = True  # False: ideal RF (range and loss only)
     seed: int = 0
+    signing: Signing | None = None  # relay only datagrams signed with this key
 
     def __post_init__(self) -> None:
         if self.n_units < 1:
@@ -44,14 +45,15 @@ class HubConfig:
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> HubConfig:
-        return cls(scn.n_units, scn.origin, scn.radio.range_m, scn.radio.packet_loss, seed=scn.seed)
+        return cls(scn.n_units, scn.origin, scn.radio.range_m, scn.radio.packet_loss, seed=scn.seed,
+                   signing=signing_for(scn.mavlink.signing_key))
 
 
 class SwarmHub:
     def __init__(self, cfg: HubConfig):
         self.cfg = cfg
         n = cfg.n_units
-        self.parsers = [DatagramParser() for _ in range(n)]
+        self.parsers = [DatagramParser(cfg.signing) for _ in range(n)]
         self.lat_lon = np.full((n, 2), np.nan)  # where each unit last said it is, degrees
         self._up_cache: tuple[float, np.ndarray] | None = None
         self.rf_up = np.zeros((n, n), bool)  # the medium's latest verdict, transmitter × receiver
@@ -128,6 +130,7 @@ class SwarmHub:
                 self.dropped[src, dst] += 1
         return out
 
-    def counters(self, unknown_datagrams: int = 0) -> HubCounters:
+    def counters(self, unknown_datagrams: int = 0, foreign_datagrams: int = 0) -> HubCounters:
         return HubCounters(self.delivered.copy(), self.dropped.copy(), unknown_datagrams,
-                           self.bad_frames)
+                           self.bad_frames, foreign_datagrams,
+                           sum(p.bad_signatures for p in self.parsers))

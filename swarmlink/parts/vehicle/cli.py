@@ -9,17 +9,21 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
+from swarmlink.adapters.contracts import write_json
+from swarmlink.adapters.mavlink.codec import signing_for
 from swarmlink.adapters.mavlink.transport import UdpTransport, parse_udp_url
 from swarmlink.errors import ParameterError
 from swarmlink.parts.clock import Clock, StepClock, WallClock
 from swarmlink.parts.daemon import run_daemon
 from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
 from swarmlink.parts.vehicle.loop import VehicleLoop
-from swarmlink.parts.vehicle.node import make_node
+from swarmlink.parts.vehicle.node import DEFAULT_HORIZON_S, make_node
 
 BASE_PORT = 5760  # ArduPilot SITL's SERIAL0 base port (there TCP), here the UDP server port
 PORT_STRIDE = 10  # ArduPilot SITL: instance I uses base + 10·I
@@ -62,6 +66,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time moves only on MAV_CMD_SIM_STEP (COMMAND_LONG 31010, param1 = t_s)")
     p.add_argument("--fdm-rate-hz", type=int, default=100, help="JSBSim integration rate")
     p.add_argument("--duration-s", type=float, default=None, help="stop after this much sim time")
+    p.add_argument("--clock-from", default=None, metavar="HOST:PORT",
+                   help="lock-step: take SIM_STEP only from this address (default: from the first "
+                   "peer whose step is taken)")
+    p.add_argument("--horizon-s", type=float, default=None,
+                   help="lock-step: refuse SIM_STEP past this sim time (default: --duration-s, "
+                   f"else {DEFAULT_HORIZON_S:g})")
+    p.add_argument("--counters", default=None,
+                   help="JSON file written at exit: what this SITL refused, by kind")
     p.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                    help="logging level (stderr)")
     return p
@@ -80,8 +92,14 @@ def make_loop(args: argparse.Namespace, clock: Clock | None = None) -> VehicleLo
     outs = tuple(parse_udp_url(u) for u in args.out)
     if clock is None:
         clock = StepClock() if args.lockstep else WallClock(args.speedup)
+    horizon = args.horizon_s if args.horizon_s is not None else args.duration_s
+    if horizon is not None and not (math.isfinite(horizon) and horizon > 0):
+        raise ParameterError(f"--horizon-s {horizon!r}: expected a finite number > 0")
+    clock_from = parse_udp_url(f"udp:{args.clock_from}") if args.clock_from else None
     node = make_node(init, clock, args.instance + 1, args.aircraft, args.fdm_rate_hz, outs,
-                     unix_epoch_s=time.time())
+                     unix_epoch_s=time.time(), clock_from=clock_from,
+                     horizon_s=DEFAULT_HORIZON_S if horizon is None else horizon,
+                     signing=signing_for())
     return VehicleLoop(node, UdpTransport(args.bind, port))
 
 
@@ -99,7 +117,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     def done(loop: VehicleLoop) -> bool:
         return args.duration_s is not None and loop.node.time_s >= args.duration_s
 
-    return run_daemon("swarmlink-sitl", build, until=done)  # type: ignore[arg-type]
+    def finish(loop: VehicleLoop) -> None:
+        if args.counters:
+            write_json(Path(args.counters), {"rejected": loop.node.endpoint.rejections()})
+
+    return run_daemon("swarmlink-sitl", build, until=done, finish=finish)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -16,10 +16,11 @@ What it speaks:
   SET_ATTITUDE_TARGET (roll and pitch from the quaternion; yaw ignored);
 * the parameter protocol over :data:`PARAMS`.
 
-Bad input never raises: undecodable bytes count in ``rx_rejected`` (one parser per peer; logged at
-most once per sim second so a flood cannot flood the log; reported as SYS_STATUS.errors_comm),
-unusable setpoints in ``setpoints_rejected`` (each logged with the peer and the reason; the last
-good setpoint stays in force until its timeout).
+Bad input never raises: undecodable bytes count in ``rx_rejected`` (one parser per peer; reported
+as SYS_STATUS.errors_comm, which saturates at 65 535 as a uint16 must: the exact count is in
+:meth:`VehicleEndpoint.rejections`), unusable setpoints in ``setpoints_rejected`` (the last good
+setpoint stays in force until its timeout), refused commands in ``commands_refused``. Each kind is
+logged at most once per sim second, with the count it stands for (:mod:`swarmlink.parts.ratelog`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
 
-from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, Signing, mavlink
 from swarmlink.adapters.mavlink.messages import (
     MAV_CMD_SIM_STEP,
     XY_POSITION_IGNORED,
@@ -41,6 +42,7 @@ from swarmlink.adapters.mavlink.messages import (
 )
 from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.laws.geo import LocalFrame
+from swarmlink.parts.ratelog import RateLimitedLog, template
 from swarmlink.parts.vehicle.autopilot import (
     SPEED_MAX_M_S,
     AttitudeSetpoint,
@@ -128,8 +130,10 @@ class VehicleEndpoint:
         component_id: int = mavlink.MAV_COMP_ID_AUTOPILOT1,
         unix_epoch_s: float = 0.0,
         max_peers: int = 32,
+        signing: Signing | None = None,
     ):
-        self.encoder = Encoder(system_id, component_id)
+        self.encoder = Encoder(system_id, component_id, signing, unix_s=unix_epoch_s)
+        self.signing = signing  # every peer's packets must carry it; ours are signed with it
         self.system_id = system_id
         self.component_id = component_id
         self.home = home  # lat_deg, lon_deg, alt_m AMSL (the ground under the release point)
@@ -145,8 +149,11 @@ class VehicleEndpoint:
         self._last: VehicleTelemetry | None = None
         self._now_s = 0.0
         self.setpoints_rejected = 0
+        self.bad_signatures = 0  # of rx_rejected: unsigned, wrongly signed or replayed packets
         self.handler_errors = 0
-        self._log_budget_s = -math.inf
+        #: commands refused for who sent them or what they asked (SIM_STEP: foreign, past horizon)
+        self.commands_refused: dict[str, int] = {}
+        self.log = RateLimitedLog(log)
 
     @property
     def rx_rejected(self) -> int:
@@ -165,17 +172,18 @@ class VehicleEndpoint:
         self._now_s = now_s
         parser = self._parsers.get(peer)
         if parser is None:
-            parser = self._parsers[peer] = DatagramParser()
+            parser = self._parsers[peer] = DatagramParser(self.signing)
             if len(self._parsers) > self.max_peers:
                 self._parsers.popitem(last=False)
         else:
             self._parsers.move_to_end(peer)
-        before = parser.rejected
+        before, unsigned = parser.rejected, parser.bad_signatures
         msgs = parser.feed(data)
+        self.bad_signatures += parser.bad_signatures - unsigned
         if parser.rejected != before:
             self.reports.rx_rejected += parser.rejected - before
-            self._warn(f"rejected input from {peer!r}: {parser.last_error} "
-                       f"(total rejected {self.rx_rejected})")
+            self.log.warn("undecodable", now_s, f"rejected input from {peer!r}: "
+                          f"{parser.last_error} (total rejected {self.rx_rejected})")
         events: list[Event] = []
         for msg in msgs:
             self._known[peer] = None
@@ -189,11 +197,16 @@ class VehicleEndpoint:
                 log.exception("error handling %s from %r: %s", msg.get_type(), peer, err)
         return events
 
-    def _warn(self, text: str) -> None:
-        """Log at most once per sim second, so a flood cannot flood the log."""
-        if self._now_s >= self._log_budget_s:
-            log.warning(text)
-            self._log_budget_s = self._now_s + 1.0
+    def refuse(self, kind: str, text: str) -> None:
+        """Count a refused command by ``kind`` and say so (rate-limited)."""
+        self.commands_refused[kind] = self.commands_refused.get(kind, 0) + 1
+        self.log.warn(kind, self._now_s, f"{text} (refused {self.commands_refused[kind]} so far)")
+
+    def rejections(self) -> dict[str, int]:
+        """Everything refused so far, by kind: what ``--counters`` writes at exit."""
+        return {"undecodable": self.rx_rejected - self.bad_signatures,
+                "bad_signature": self.bad_signatures, "setpoints": self.setpoints_rejected,
+                "handler_errors": self.handler_errors, **self.commands_refused}
 
     def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
         if target_system not in (0, self.system_id):
@@ -205,6 +218,9 @@ class VehicleEndpoint:
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg.target_system, msg.target_component):
                 self._command(msg, peer, events)
+        elif kind == "SETUP_SIGNING":  # the key is given at start, as ArduPilot takes it over USB
+            self.refuse("setup_signing", f"SETUP_SIGNING from {peer!r} refused: the signing key "
+                        "is set when the SITL starts, not over the link")
         elif kind == "SET_POSITION_TARGET_LOCAL_NED" and self._for_us(msg.target_system):
             self._setpoint(self._local_ned(msg), msg, peer, events)
         elif kind == "SET_POSITION_TARGET_GLOBAL_INT" and self._for_us(msg.target_system):
@@ -233,8 +249,8 @@ class VehicleEndpoint:
         why = parsed if isinstance(parsed, str) else check_setpoint(parsed)
         if why is not None:
             self.setpoints_rejected += 1
-            log.warning("rejected %s from %r: %s (last good setpoint kept)",
-                        msg.get_type(), peer, why)
+            self.log.warn(f"{msg.get_type()}: {template(why)}", self._now_s,
+                          f"rejected {msg.get_type()} from {peer!r}: {why} (last good setpoint kept)")
             return
         assert not isinstance(parsed, str)
         events.append(SetpointReceived(parsed, peer))
@@ -382,12 +398,12 @@ class VehicleEndpoint:
         name = _param_name(msg.param_id)
         spec = PARAMS.get(name)
         if spec is None:
-            log.warning("PARAM_SET of unknown parameter %r from %r", name, peer)
+            self.refuse("param_set", f"PARAM_SET of unknown parameter {name!r} from {peer!r}")
             return
         value = float(msg.param_value)
         if not (math.isfinite(value) and spec.lo <= value <= spec.hi):
-            log.warning("PARAM_SET %s=%r from %r outside [%g, %g]; kept %g",
-                        name, value, peer, spec.lo, spec.hi, self.params[name])
+            self.refuse("param_set", f"PARAM_SET {name}={value!r} from {peer!r} outside "
+                        f"[{spec.lo:g}, {spec.hi:g}]; kept {self.params[name]:g}")
         else:
             self.params[name] = value
             events.append(ParamChanged(name, value))

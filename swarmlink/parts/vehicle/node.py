@@ -12,7 +12,7 @@ import dataclasses
 import logging
 import math
 
-from swarmlink.adapters.mavlink.codec import mavlink
+from swarmlink.adapters.mavlink.codec import Signing, mavlink
 from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
 from swarmlink.parts.clock import Clock, StepClock
 from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
@@ -27,6 +27,9 @@ from swarmlink.parts.vehicle.endpoint import (
 from swarmlink.parts.vehicle.fdm import Glider
 
 log = logging.getLogger(__name__)
+#: how far a lock-step clock goes unless told (``--horizon-s``): a day of flight; a glider is down
+#: long before, and a SIM_STEP to 10⁷ s must not set the SITL computing for hours
+DEFAULT_HORIZON_S = 86_400.0
 
 
 class SitlNode:
@@ -38,11 +41,16 @@ class SitlNode:
         endpoint: VehicleEndpoint,
         clock: Clock,
         outs: tuple[Peer, ...] = (),
+        clock_from: Peer | None = None,
+        horizon_s: float = DEFAULT_HORIZON_S,
     ):
         self.glider = glider
         self.endpoint = endpoint
         self.clock = clock
         self.outs = tuple(outs)
+        #: who may step a lock-stepped clock: the peer given, else the first whose step was taken
+        self.clock_owner = clock_from
+        self.horizon_s = horizon_s
         self._pending_steps: list[StepRequested] = []
         self._touchdown_sent = False
         for name, value in endpoint.params.items():
@@ -70,16 +78,28 @@ class SitlNode:
             elif isinstance(ev, ParamChanged):
                 self._apply_param(ev.name, ev.value)
             elif isinstance(ev, StepRequested):
-                if isinstance(self.clock, StepClock):
-                    ev = dataclasses.replace(ev, t_s=snap_to_tick(ev.t_s, self.glider.dt_s))
-                    self.clock.advance_to(ev.t_s)
-                    self._pending_steps.append(ev)
-                else:
-                    log.warning("SIM_STEP from %r refused: this SITL runs on the wall clock", peer)
-                    self.endpoint.ack(
-                        MAV_CMD_SIM_STEP, mavlink.MAV_RESULT_DENIED,
-                        ev.source_system, ev.source_component,
-                    )
+                self._step(ev, peer)
+
+    def _step(self, ev: StepRequested, peer: Peer) -> None:
+        """Lock-step: only the clock's owner moves it, and never past the horizon."""
+        ep = self.endpoint
+        why = None
+        if not isinstance(self.clock, StepClock):
+            kind, why = "sim_step_wall_clock", "this SITL runs on the wall clock"
+        elif self.clock_owner is not None and peer != self.clock_owner:
+            kind, why = "sim_step_foreign", f"the clock is {self.clock_owner!r}'s"
+        elif ev.t_s > self.horizon_s:
+            kind, why = "sim_step_past_horizon", f"past the horizon {self.horizon_s:g} s"
+        if why is not None:
+            ep.refuse(kind, f"SIM_STEP({ev.t_s:g}) from {peer!r} refused: {why}")
+            ep.ack(MAV_CMD_SIM_STEP, mavlink.MAV_RESULT_DENIED, ev.source_system,
+                   ev.source_component)
+            return
+        assert isinstance(self.clock, StepClock)
+        self.clock_owner = peer
+        ev = dataclasses.replace(ev, t_s=snap_to_tick(ev.t_s, self.glider.dt_s))
+        self.clock.advance_to(ev.t_s)
+        self._pending_steps.append(ev)
 
     def advance(self) -> int:
         """Run the simulation up to the clock; returns the number of ticks run."""
@@ -133,8 +153,11 @@ def make_node(
     fdm_rate_hz: int = 100,
     outs: tuple[Peer, ...] = (),
     unix_epoch_s: float = 0.0,
+    clock_from: Peer | None = None,
+    horizon_s: float = DEFAULT_HORIZON_S,
+    signing: Signing | None = None,
 ) -> SitlNode:
     """A vehicle released at ``init``: glider, endpoint (home = the ground under the release)."""
     glider = Glider(init, aircraft=aircraft, fdm_rate_hz=fdm_rate_hz)
-    endpoint = VehicleEndpoint(system_id, glider.home, unix_epoch_s=unix_epoch_s)
-    return SitlNode(glider, endpoint, clock, outs)
+    endpoint = VehicleEndpoint(system_id, glider.home, unix_epoch_s=unix_epoch_s, signing=signing)
+    return SitlNode(glider, endpoint, clock, outs, clock_from, horizon_s)

@@ -9,6 +9,7 @@ import pytest
 from swarmlink import scenario
 from swarmlink.adapters.can.bus import MemoryCanNetwork
 from swarmlink.adapters.contracts import SetpointKind, TickRecord
+from swarmlink.adapters.mavlink.codec import Encoder, mavlink
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.agent.config import AgentConfig
 from swarmlink.parts.agent.loop import AgentLoop
@@ -68,9 +69,9 @@ def test_a_dead_bus_does_not_stop_the_controller(position_datagram):
     clock = StepClock()
     bus = MemoryCanNetwork().bus()
     vehicle, swarm = UdpTransport(), UdpTransport()
-    loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), vehicle, ("127.0.0.1", 9),
-                     swarm, None, bus, FollowClock(clock))
     with UdpTransport() as fake_vehicle:
+        loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), vehicle,
+                         fake_vehicle.local_address, swarm, None, bus, FollowClock(clock))
         bus.shutdown()  # the bus server went away
         for k in range(1, 6):
             clock.advance(0.1)
@@ -79,4 +80,26 @@ def test_a_dead_bus_does_not_stop_the_controller(position_datagram):
             loop.poll()
         assert loop.bus is None and loop.agent.own is not None
         assert loop.agent.endpoint.last_setpoint is not None
+    loop.close()
+
+
+def test_forged_vehicle_messages_from_another_address_are_dropped_and_counted(position_datagram):
+    """A forger with the unit's system id cannot land it (EXTENDED_SYS_STATE ON_GROUND) nor
+    freeze its clock (a position 4·10⁶ ms ahead): only the vehicle's address speaks for it."""
+    clock = StepClock()
+    with UdpTransport() as vehicle, UdpTransport() as forger:
+        loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), UdpTransport(),
+                         vehicle.local_address, UdpTransport(), None, None, FollowClock(clock))
+        me = loop.vehicle.local_address
+        vehicle.send(position_datagram(1, -800.0, 0.0, t_ms=100), me)
+        landed = mavlink.MAVLink_extended_sys_state_message(0, mavlink.MAV_LANDED_STATE_ON_GROUND)
+        forger.send(Encoder(1, 1).pack(landed), me)
+        forger.send(position_datagram(1, 0.0, 0.0, t_ms=4_000_000), me)
+        end = time.monotonic() + WAIT_S
+        while loop.vehicle_foreign < 2 and time.monotonic() < end:
+            loop.vehicle.wait(0.2)
+            loop.poll()
+        assert loop.vehicle_foreign == 2 and loop.rejections()["vehicle_foreign"] == 2
+        assert not loop.agent.controller.landed
+        assert loop.agent.own is not None and loop.agent.own.time_boot_ms == 100
     loop.close()

@@ -59,3 +59,36 @@ def test_a_dead_bus_leaves_the_hub_relaying_until_its_links_age_out(position_dat
     loop.poll()
     assert loop.bus is None  # closed and forgotten, not fatal
     loop.close()
+
+
+def test_a_unit_is_bound_to_the_address_it_first_sent_from(position_datagram, rssi_frame):
+    """A forger sending as unit 1 from its own socket is dropped and counted, never relayed."""
+    wire = MemoryCanNetwork()
+    medium = wire.bus()
+    loop = HubLoop(SwarmHub(HubConfig(2, FRAME)), UdpTransport(), wire.bus(receive=RECEIVES),
+                   StepClock(1.0))
+    hub_addr = loop.transport.local_address
+    a1, a2, forger = UdpTransport(), UdpTransport(), UdpTransport()
+    try:
+        medium.send(rssi_frame(1, 2))
+        a2.send(position_datagram(2, 60.0, 0.0), hub_addr)
+        a1.send(position_datagram(1, 0.0, 0.0), hub_addr)
+        end = time.monotonic() + 5.0
+        while len(loop.addr_of) < 2 and time.monotonic() < end:
+            loop.transport.wait(0.1)
+            loop.poll()
+        assert len(_recv_all(a2)) == 1  # unit 1's own datagram, relayed to unit 2
+        for _ in range(100):
+            forger.send(position_datagram(1, 500.0, 500.0), hub_addr)
+        end = time.monotonic() + 5.0
+        while loop.foreign < 100 and time.monotonic() < end:
+            loop.transport.wait(0.1)
+            loop.poll()
+        assert loop.foreign == 100 and a2.drain(10) == []  # none relayed
+        c = loop.counters()
+        assert c.foreign_datagrams == 100 and c.rejections()["foreign_address"] == 100
+        assert loop.addr_of[0] == a1.local_address
+    finally:
+        for t in (a1, a2, forger):
+            t.close()
+        loop.close()

@@ -8,18 +8,17 @@ Every child is bounded by --duration-s and terminated in the fixture's finalizer
 
 from __future__ import annotations
 
-import random
 import time
 
 import can
 import numpy as np
 import pytest
 
-from swarmlink.adapters.can import FRAME_ID_MASK, database, decode, encode, frame_id
+from swarmlink.adapters.can import decode, encode
 from swarmlink.adapters.can.bus import open_bus
-from swarmlink.errors import ProtocolError
 from swarmlink.parts.radio import table53
 from swarmlink.run.children import Child
+from swarmlink.testing.fuzz import bad_frames
 
 
 @pytest.fixture
@@ -112,55 +111,12 @@ def test_static_server_rss_settles_within_2_db_of_r_t(swarmlink_processes, bus_s
         assert rssi[0] >= table53.R_T_DBM + 3  # it started high, at P_max, and came down
 
 
-def _bad_frames(count: int, seed: int) -> list[can.Message]:
-    """``count`` frames no node can use, four kinds in turn; each must fail ``decode``."""
-    rng = random.Random(seed)
-    known = {m.frame_id for m in database().messages}
-    tx, config = frame_id("RADIO_TX", 9), frame_id("RADIO_CONFIG", 126)
-    out: list[can.Message] = []
-    while len(out) < count:
-        kind = len(out) % 4
-        if kind == 0:  # unknown IDs: an unused message type, or an 11-bit ID
-            if rng.random() < 0.5:
-                m = can.Message(arbitration_id=0x0803FF00 | rng.randrange(1, 128),
-                                is_extended_id=True, data=bytes(8))
-            else:
-                m = can.Message(arbitration_id=rng.randrange(0x800), is_extended_id=False,
-                                data=rng.randbytes(rng.randrange(9)))
-        elif kind == 1:  # a known frame with the wrong DLC
-            m = can.Message(arbitration_id=rng.choice([tx, config]), is_extended_id=True,
-                            data=rng.randbytes(rng.randrange(8)))
-        elif kind == 2:  # out-of-range values: tx_dbm 327.67 dBm, or law code 7..15
-            if rng.random() < 0.5:
-                m = can.Message(arbitration_id=tx, is_extended_id=True,
-                                data=bytes([rng.randrange(256), 0xDF, 0x0C, 0xFF, 0x7F, 0, 0, 0]))
-            else:
-                law = rng.randrange(7, 16)
-                data = bytearray(8)
-                data[0] = (law & 1) << 7  # law sits in bits 7..10 of RADIO_CONFIG
-                data[1] = law >> 1
-                m = can.Message(arbitration_id=config, is_extended_id=True, data=bytes(data))
-        else:  # random bytes on a random ID that is no radio frame
-            fid = rng.randrange(1 << 29)
-            if (fid & FRAME_ID_MASK) in known:
-                continue
-            m = can.Message(arbitration_id=fid, is_extended_id=True,
-                            data=rng.randbytes(rng.randrange(9)))
-        try:
-            decode(m)
-        except ProtocolError:
-            out.append(m)
-        else:  # pragma: no cover - the generator above is wrong if this happens
-            raise AssertionError(f"frame {m} decodes; it is not bad")
-    return out
-
-
 def test_ten_thousand_bad_frames_are_counted_and_nodes_keep_running(
     swarmlink_processes, bus_spec: str
 ) -> None:
     n_bad = 10_000
     procs = _table_5_3(swarmlink_processes, bus_spec, duration_s=90.0)
-    flood = _bad_frames(n_bad, seed=7)
+    flood = list(bad_frames(n_bad, seed=7))  # every kind: unknown, 11-bit, DLC, remote, FD...
     watch = open_bus(bus_spec)
     try:
         for m in flood:

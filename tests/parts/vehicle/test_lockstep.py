@@ -3,6 +3,7 @@ SITL's COMMAND_ACK says its simulation has reached the requested time (a barrier
 
 from __future__ import annotations
 
+import json
 import struct
 import threading
 import time
@@ -10,6 +11,7 @@ import time
 import pytest
 
 from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, mavlink
+from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.clock import StepClock
 from swarmlink.parts.daemon import serve
@@ -82,3 +84,46 @@ def test_a_step_target_sent_as_float32_reaches_its_tick():
     assert f32 < 0.7 and snap_to_tick(f32, 0.01) == pytest.approx(0.7, abs=1e-15)
     assert snap_to_tick(1000.0 + 2e-5, 0.01) == pytest.approx(1000.0, abs=1e-9)  # float32 at 1000 s
     assert snap_to_tick(0.695, 0.01) == 0.695  # a real mid-tick target stays where it is
+
+
+def _sim_step_reply(sender: UdpTransport, address, t_s: float, sysid: int = 66) -> int:
+    """A SIM_STEP from ``sender`` (any system id: ids prove nothing); the ACK's result."""
+    enc, parser = Encoder(sysid, 1), DatagramParser()
+    end = time.monotonic() + WAIT_S
+    while time.monotonic() < end:
+        sender.send(enc.pack(M.MAVLink_command_long_message(0, 0, MAV_CMD_SIM_STEP, 0, t_s,
+                                                            0, 0, 0, 0, 0, 0)), address)
+        sender.wait(0.5)
+        for data, _ in sender.drain(100):
+            for m in parser.feed(data):
+                if m.get_type() == "COMMAND_ACK" and m.command == MAV_CMD_SIM_STEP:
+                    return int(m.result)
+    raise AssertionError("no ACK")
+
+
+def test_only_the_clocks_owner_steps_it_and_never_past_the_horizon(swarmlink_sitl, tmp_path):
+    counters = tmp_path / "sitl.json"
+    sitl = swarmlink_sitl(lockstep=True, args=["--horizon-s", 30, "--counters", counters])
+    owner = sitl.station
+    owner.step_to(1.0)  # the first step taken makes its sender the owner
+    with UdpTransport() as forger:
+        # another party with a target of 0 (and any system id: ids prove nothing): refused
+        assert _sim_step_reply(forger, sitl.address, 3000.0) == M.MAV_RESULT_DENIED
+    msgs = owner.step_to(2.0)
+    assert max(boot_ms(msgs)) == 2000  # the owner's clock, moved only by the owner
+    with pytest.raises(AssertionError, match="refused"):
+        owner.step_to(31.0)  # past the horizon: even the owner
+    sitl.close()
+    rejected = json.loads(counters.read_text())["rejected"]
+    assert rejected["sim_step_foreign"] >= 1 and rejected["sim_step_past_horizon"] >= 1
+    log = sitl.child.log_path.read_text()
+    assert "refused: the clock is" in log and "past the horizon 30 s" in log
+
+
+def test_clock_from_names_the_owner_before_anyone_steps(swarmlink_sitl):
+    with UdpTransport() as clock, UdpTransport() as early:
+        host, port = clock.local_address
+        sitl = swarmlink_sitl(lockstep=True, station=False, args=["--clock-from", f"{host}:{port}"])
+        # the first to step is not the one named: refused (no trust on first use here)
+        assert _sim_step_reply(early, sitl.address, 1.0) == M.MAV_RESULT_DENIED
+        assert _sim_step_reply(clock, sitl.address, 1.0) == M.MAV_RESULT_ACCEPTED
