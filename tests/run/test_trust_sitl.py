@@ -23,7 +23,11 @@ QUICK = (DEFAULT.replace("units = 12", "units = 2").replace("alt_m = 260.0", "al
 def _udp_ports(pid: int) -> list[int]:
     """The UDP ports process ``pid`` has bound (Linux /proc: its socket inodes in /proc/net/udp)."""
     inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
+    try:
+        fds = list(Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:  # it exited meanwhile
+        return []
+    for fd in fds:
         try:
             target = fd.readlink().name
         except OSError:
@@ -52,12 +56,11 @@ def test_a_foreign_sim_step_during_a_sitl_run_is_refused_and_nobody_is_lost(tmp_
                           "--out", str(out), "--quiet"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     end = time.monotonic() + 120.0
-    pids: list[int] = []
-    while len(pids) < 2 and p.poll() is None:
+    ports: list[int] = []
+    while len(ports) < 2 and p.poll() is None:  # both started and bound
         assert time.monotonic() < end, "the SITLs never started"
         time.sleep(0.2)
-        pids = _sitl_pids(str(tmp_path))
-    ports = [port for pid in pids for port in _udp_ports(pid)]
+        ports = [port for pid in _sitl_pids(str(tmp_path)) for port in _udp_ports(pid)]
     assert len(ports) >= 2, ports
     enc = Encoder(1, 1)  # a unit's own system id: ids prove nothing
     with UdpTransport() as forger:

@@ -87,7 +87,8 @@ def test_a_step_target_sent_as_float32_reaches_its_tick():
 
 
 def _sim_step_reply(sender: UdpTransport, address, t_s: float, sysid: int = 66) -> int:
-    """A SIM_STEP from ``sender`` (any system id: ids prove nothing); the ACK's result."""
+    """A SIM_STEP from ``sender`` (any system id: ids prove nothing); the result of the ACK
+    addressed to it (the SITL sends every ACK to every peer, as one MAVLink channel does)."""
     enc, parser = Encoder(sysid, 1), DatagramParser()
     end = time.monotonic() + WAIT_S
     while time.monotonic() < end:
@@ -96,7 +97,8 @@ def _sim_step_reply(sender: UdpTransport, address, t_s: float, sysid: int = 66) 
         sender.wait(0.5)
         for data, _ in sender.drain(100):
             for m in parser.feed(data):
-                if m.get_type() == "COMMAND_ACK" and m.command == MAV_CMD_SIM_STEP:
+                if (m.get_type() == "COMMAND_ACK" and m.command == MAV_CMD_SIM_STEP
+                        and m.target_system == sysid):
                     return int(m.result)
     raise AssertionError("no ACK")
 
@@ -125,5 +127,5 @@ def test_clock_from_names_the_owner_before_anyone_steps(swarmlink_sitl):
         host, port = clock.local_address
         sitl = swarmlink_sitl(lockstep=True, station=False, args=["--clock-from", f"{host}:{port}"])
         # the first to step is not the one named: refused (no trust on first use here)
-        assert _sim_step_reply(early, sitl.address, 1.0) == M.MAV_RESULT_DENIED
-        assert _sim_step_reply(clock, sitl.address, 1.0) == M.MAV_RESULT_ACCEPTED
+        assert _sim_step_reply(early, sitl.address, 1.0, sysid=66) == M.MAV_RESULT_DENIED
+        assert _sim_step_reply(clock, sitl.address, 1.0, sysid=67) == M.MAV_RESULT_ACCEPTED
