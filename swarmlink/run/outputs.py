@@ -164,6 +164,11 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
             f"({result.get('interrupted_by', 'SIGINT')}): what was recorded is written and "
             "scored; units still in the air count as lost"
         )
+    for p in result.get("problems", []):
+        ids = ", ".join(map(str, p["units"][:12])) + (", ..." if p["count"] > 12 else "")
+        lines.append(f"  PROBLEM: {p['text']} (units {ids})")
+    if not result.get("problems"):
+        lines.append("  problems: none")
     for w in result.get("warnings", []):
         lines.append(f"  WARNING: {w}")
     lines += _sitl_lines(result.get("sitl"))

@@ -14,6 +14,7 @@ import numpy as np
 
 from swarmlink.adapters.contracts import HubCounters
 from swarmlink.laws import analysis, metrics
+from swarmlink.parts.agent.controller import LANDED_ALT_M
 from swarmlink.parts.radio.host import RADIO_PERIOD_S
 from swarmlink.parts.vehicle.airframe import sink_rate_m_s
 from swarmlink.run.recording import Recorder
@@ -86,13 +87,16 @@ kind of process refused (bad bytes, forged senders, foreign clock steps), by kin
 units; None for a process whose counters are missing."""
     units, deployed = _units(scn, rec, lost)
     m: dict[str, Any] = {"units_deployed": len(deployed), "units_lost": len(lost)}
-    inside = [u["inside"] for u in units if u["touchdown"] is not None]
-    m["inside_fraction"] = _r(float(np.mean(inside)) if inside else 0.0)
+    # of every unit released: a lost unit, or one without a touchdown, is not inside
+    m["inside_fraction"] = _r(float(np.mean([u["inside"] for u in units])) if units else 0.0)
     m.update(_spread(scn, deployed))
+    closest, conflicts = air_separation(scn, rec)
+    m["min_air_separation_m"], m["air_conflicts"] = _r(closest, 3), len(conflicts)
     switch = _stage_switch(rec, scn)
     m["stage_switch_t_s"], m["stage_switch_alt_m"] = _r(switch[0], 3), _r(switch[1], 3)
     m["release_altitude_bound_m"] = _r(release_altitude_bound_m(scn), 3)
     m["duration_s"] = _r(duration_s, 3)
+    hub_known = hub is not None
     if hub is None:  # its process died unrecorded: no counts, a delivery ratio of null
         none = np.zeros((scn.n_units, scn.n_units), np.int64)
         hub = HubCounters(none, none)
@@ -102,12 +106,103 @@ units; None for a process whose counters are missing."""
     result: dict[str, Any] = {
         "scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()
     }
+    result["air_conflicts"] = conflicts
     result["warnings"] = list(warnings)
     result["rejected"] = dict(rejected or {})
     if interrupted:
         result["interrupted_at_s"] = _r(duration_s, 3)
         result["interrupted_by"] = interrupted
+    result["problems"] = problems(scn, rec, result, hub_known, interrupted)
     return result
+
+
+def problems(
+    scn: Scenario, rec: Recorder, result: dict[str, Any], hub_known: bool,
+    interrupted: str | None,
+) -> list[dict[str, Any]]:
+    """What went wrong, each with a count and the units concerned: an empty list is the only
+    success. A score must never read as a success where the swarm failed."""
+    units, m = result["units"], result["metrics"]
+    out: list[dict[str, Any]] = []
+
+    def add(kind: str, ids: list[int], text: str) -> None:
+        if ids:
+            out.append({"problem": kind, "count": len(ids), "units": ids, "text": text})
+
+    lost = [u["id"] for u in units if u["lost"]]
+    add("units_lost", lost, f"{len(lost)} of {len(units)} units lost (no touchdown, or their "
+        "vehicle died)")
+    airborne = [k + 1 for k, w in enumerate(rec.watch) if w.touchdown is None]
+    if not interrupted and m["duration_s"] is not None and m["duration_s"] >= scn.time_limit_s - 1e-6:
+        add("time_limit", airborne, f"the time limit ({scn.time_limit_s:g} s) ended the run with "
+            f"{len(airborne)} units in the air")
+    if interrupted:
+        add("interrupted", airborne, f"{interrupted} stopped the run at "
+            f"{result['interrupted_at_s']} s with {len(airborne)} units in the air")
+    in_obstacle = [u["id"] for u in units if u.get("in_obstacle")]
+    add("landed_in_obstacle", in_obstacle, f"{len(in_obstacle)} units landed inside an obstacle")
+    outside = [u["id"] for u in units
+               if u["touchdown"] is not None and not u["inside"] and not u.get("in_obstacle")]
+    add("landed_outside", outside, f"{len(outside)} units landed outside their area")
+    d0 = scn.controller.d_0_m
+    close = _closer_than(units, d0)
+    add("separation_below_d0", close, f"{len(close)} units landed closer than d_0 = {d0:g} m to "
+        "another")
+    in_conflict = sorted({u for c in result["air_conflicts"] for u in c["units"]})
+    add("air_conflicts", in_conflict, f"{m['air_conflicts']} pairs of gliders came closer than "
+        f"d_0 = {d0:g} m in the air (closest {m['min_air_separation_m']} m)")
+    if m["units_deployed"] and any(a.params.two_stage for a in scn.formation_areas()) and (
+            m["stage_switch_t_s"] is None):
+        add("no_stage_switch", [u["id"] for u in units], "no unit ever switched to stage 2 "
+            "(the formation inside the area never began)")
+    if not hub_known:
+        add("network_unknown", [u["id"] for u in units], "the swarm network's counters are "
+            "missing (its process died unrecorded): packet delivery is unknown")
+    return out
+
+
+def air_separation(scn: Scenario, rec: Recorder) -> tuple[float, list[dict[str, Any]]]:
+    """Closest approach of two gliders both in the air (3-D, at the controller's ticks; sitl-mode
+    agents tick at their own instants, so rows are binned to the tick period), and every pair that
+    came closer than d_0: its units, the first and the closest instant, how close. NaN when no two
+    gliders flew at once."""
+    dt, d0 = 1.0 / scn.controller.rate_hz, scn.controller.d_0_m
+    down_at = [w.touchdown_t_s if w.touchdown is not None else math.inf for w in rec.watch]
+    bins: dict[int, dict[int, tuple[float, float, float]]] = {}
+    for k, r in rec.tracks:
+        if r.t_s < down_at[k] and r.alt_m > LANDED_ALT_M:
+            bins.setdefault(round(r.t_s / dt), {})[k] = (r.z.real, r.z.imag, r.alt_m)
+    closest = math.inf
+    pairs: dict[tuple[int, int], dict[str, Any]] = {}
+    for b in sorted(bins):
+        row = bins[b]
+        if len(row) < 2:
+            continue
+        ks = np.array(list(row))
+        p = np.array([row[k] for k in ks])
+        d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(-1))
+        iu = np.triu_indices(len(ks), 1)
+        closest = min(closest, float(d[iu].min()))
+        for i, j in zip(*np.nonzero(np.triu(d < d0, 1)), strict=True):
+            key = (min(int(ks[i]), int(ks[j])) + 1, max(int(ks[i]), int(ks[j])) + 1)
+            c = pairs.setdefault(key, {"units": list(key), "first_t_s": round(b * dt, 3),
+                                       "closest_t_s": round(b * dt, 3), "closest_m": math.inf})
+            if d[i, j] < c["closest_m"]:
+                c["closest_m"], c["closest_t_s"] = float(d[i, j]), round(b * dt, 3)
+    conflicts = [{**c, "closest_m": round(c["closest_m"], 3)} for _, c in sorted(pairs.items())]
+    return (closest if math.isfinite(closest) else math.nan), conflicts
+
+
+def _closer_than(units: list[dict[str, Any]], d0: float) -> list[int]:
+    """Ids of the units whose touchdown has another unit's within ``d0``."""
+    down = [(u["id"], complex(u["touchdown"]["x_m"], u["touchdown"]["y_m"])) for u in units
+            if u["touchdown"] is not None]
+    if len(down) < 2:
+        return []
+    z = np.array([zz for _, zz in down], complex)
+    d = np.abs(z[:, None] - z[None, :])
+    np.fill_diagonal(d, np.inf)
+    return [uid for (uid, _), row in zip(down, d, strict=True) if row.min() < d0]
 
 
 def _units(
@@ -116,7 +211,7 @@ def _units(
     """Per unit: its area, release, touchdown and whether it is inside; and (area, touchdown z)
     of every unit deployed."""
     frame, z0, assignment = scn.origin, scn.release_positions(), scn.assignment()
-    contours = scn.contours()
+    contours, obstacles = scn.contours(), scn.obstacle_contours()
     units: list[dict[str, Any]] = []
     deployed: list[tuple[int, complex]] = []
     for k, w in enumerate(rec.watch):
@@ -131,6 +226,7 @@ def _units(
             "lost": k in lost,
             "touchdown": None,
             "inside": False,
+            "in_obstacle": False,
         }  # fmt: skip
         if w.touchdown is not None and k not in lost:
             lat, lon = w.touchdown
@@ -139,7 +235,10 @@ def _units(
                 "lat_deg": _r(lat, 7), "lon_deg": _r(lon, 7), "x_m": _r(z.real, 3),
                 "y_m": _r(z.imag, 3), "t_s": _r(w.touchdown_t_s, 3),
             }  # fmt: skip
-            entry["inside"] = bool(contours[int(assignment[k])].winding_number([z])[0])
+            # inside its area and in no obstacle: a touchdown in an obstacle is not inside
+            entry["in_obstacle"] = any(bool(o.winding_number([z])[0]) for o in obstacles)
+            entry["inside"] = (bool(contours[int(assignment[k])].winding_number([z])[0])
+                               and not entry["in_obstacle"])
             deployed.append((int(assignment[k]), z))
         units.append(entry)
     return units, deployed

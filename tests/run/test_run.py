@@ -43,6 +43,11 @@ def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
     saved = json.loads((out / "outcome.json").read_text())
     assert saved["metrics"] == m and saved["scenario"]["name"] == "default"
     assert all(u["touchdown"] is not None and u["inside"] for u in saved["units"])
+    # nothing went wrong on the ground; in the air the gliders' orbits still pass closer than d_0
+    # (no deconfliction yet, README "Separation in the air"), and the outcome says so
+    kinds = {p["problem"] for p in saved["problems"]}
+    assert kinds <= {"air_conflicts"}
+    assert (m["air_conflicts"] > 0) == ("air_conflicts" in kinds) == (len(saved["air_conflicts"]) > 0)
 
 
 def test_tlog_opens_with_pymavlink(default_run):
@@ -129,7 +134,10 @@ def test_a_lost_vehicle_is_recorded_and_the_others_land_inside(tmp_path: Path, s
     lost = lost_units(rec, swarm.dead)
     result = outcome(scn, rec, swarm.hub.counters(), duration, lost)
     assert [u["lost"] for u in result["units"]] == [False, False, True, False, False]
-    assert result["metrics"]["units_deployed"] == 4 and result["metrics"]["inside_fraction"] == 1.0
+    assert all(u["inside"] for u in result["units"] if not u["lost"])
+    # the lost unit is not inside: 4 of 5, and the outcome names it
+    assert result["metrics"]["units_deployed"] == 4 and result["metrics"]["inside_fraction"] == 0.8
+    assert [(p["problem"], p["units"]) for p in result["problems"]] == [("units_lost", [3])]
 
 
 def test_check_and_run_reject_a_bad_scenario(tmp_path: Path, scenario_text):
@@ -257,7 +265,8 @@ def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
     scn = scenario.load(scn_file)
     result = run_sitl(scn, tmp_path / "run", progress=False, kill_sitl_at={1: 20.0})
     assert [u["lost"] for u in result["units"]] == [False, True, False, False]
-    assert result["metrics"]["inside_fraction"] == 1.0
+    assert all(u["inside"] for u in result["units"] if not u["lost"])
+    assert result["metrics"]["inside_fraction"] == 0.75  # the lost unit is not inside
     assert any(e["process"] == "sitl-2" and e["event"] == "killed" for e in result["events"])
     assert any(e["process"] == "sitl-2" and e["event"] == "died" for e in result["events"])
 
