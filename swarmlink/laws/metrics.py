@@ -84,6 +84,66 @@ def coverage_fraction(
     return float(np.mean(d <= r))
 
 
+def area_samples(contour: Contour, grid: int = 120, holes: tuple[Contour, ...] = ()) -> np.ndarray:
+    """Points of the area on a ``grid``×``grid`` lattice over its bounding box, minus ``holes``
+    (obstacles): what the coverage cost averages over."""
+    x0, x1 = contour.z.real.min(), contour.z.real.max()
+    y0, y1 = contour.z.imag.min(), contour.z.imag.max()
+    gx, gy = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
+    g = (gx + 1j * gy).ravel()
+    keep = contour.winding_number(g).astype(bool)
+    for h in holes:
+        keep &= ~h.winding_number(g).astype(bool)
+    if not keep.any():
+        raise ParameterError(f"area_samples: no lattice point inside {contour.name}")
+    return g[keep]
+
+
+def coverage_cost(samples: npt.ArrayLike, z: npt.ArrayLike) -> float:
+    """Mean distance from a point of the area to its nearest unit, metres: the quantity a
+    centroidal Voronoi tessellation (CVT) minimises (Du, Faber, Gunzburger 1999, with |·|¹)."""
+    g, zz = _points(samples), _points(z)
+    if zz.size == 0 or g.size == 0:
+        raise ParameterError("coverage_cost: need units and samples")
+    d, _ = cKDTree(np.c_[zz.real, zz.imag]).query(np.c_[g.real, g.imag])
+    return float(d.mean())
+
+
+def lloyd(samples: npt.ArrayLike, n: int, rng: np.random.Generator, iterations: int = 100
+          ) -> np.ndarray:
+    """A near-optimal placement of ``n`` units over ``samples``: Lloyd's iteration, each unit
+    moved to the centroid of the samples nearest it, started from ``n`` distinct samples drawn by
+    ``rng``. A centroid outside a non-convex area is pulled to the cell's nearest sample, so
+    every unit stays in the area."""
+    g = _points(samples)
+    if not 1 <= n <= g.size:
+        raise ParameterError(f"lloyd: n={n} for {g.size} samples")
+    z = g[rng.choice(g.size, n, replace=False)]
+    pts = np.c_[g.real, g.imag]
+    samples_tree = cKDTree(pts)
+    step = float(np.min(np.abs(g[1:] - g[0]))) if g.size > 1 else 0.0  # the lattice spacing
+    for _ in range(iterations):
+        _, owner = cKDTree(np.c_[z.real, z.imag]).query(pts)
+        new = z.copy()
+        for k in range(n):
+            cell = g[owner == k]
+            if cell.size:
+                c = complex(cell.mean())
+                gap, _ = samples_tree.query([c.real, c.imag])
+                inside = gap <= 1.5 * step  # else the centroid fell outside a non-convex area
+                new[k] = c if inside else cell[int(np.argmin(np.abs(cell - c)))]
+        if np.max(np.abs(new - z)) < 1e-3:
+            return new
+        z = new
+    return z
+
+
+def cvt_ratio(samples: npt.ArrayLike, z: npt.ArrayLike, reference: npt.ArrayLike) -> float:
+    """The swarm's coverage cost ÷ that of a ``reference`` placement of as many units (Lloyd's):
+    1 is as good as the optimum this module finds, 1.3 is 30 % farther on average."""
+    return coverage_cost(samples, z) / coverage_cost(samples, reference)
+
+
 def convergence_time(t_s: npt.ArrayLike, speed_m_s: npt.ArrayLike, threshold_m_s: float) -> float:
     """First time after which every unit's speed stays below ``threshold_m_s`` (the thesis uses
     2 m/s, §4.5.1); NaN if that never happens. ``speed_m_s`` is (T, N), NaN for absent units."""

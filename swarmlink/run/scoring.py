@@ -246,24 +246,32 @@ def _units(
 
 def _spread(scn: Scenario, deployed: list[tuple[int, complex]]) -> dict[str, Any]:
     """Separation and uniformity of the touchdowns (hex ratio and coverage per area, averaged)."""
-    keys = ("min_separation_m", "nn_mean_m", "nn_cv", "hex_ratio", "coverage_fraction")
+    keys = ("min_separation_m", "nn_mean_m", "nn_cv", "hex_ratio", "coverage_fraction",
+            "cvt_ratio")
     if len(deployed) < 2:
         return dict.fromkeys(keys)
     zd = np.array([z for _, z in deployed], complex)
     area_of = np.array([a for a, _ in deployed])
     nn_mean, nn_cv = metrics.nn_stats(zd)
-    ratios, cover = [], []
+    ratios, cover, cvt = [], [], []
+    holes = tuple(scn.obstacle_contours())
+    rng = np.random.default_rng(scn.seed)  # the reference placement, the same for a seed
+    n_of = np.bincount(scn.assignment(), minlength=len(scn.areas))
     for a, c in enumerate(scn.contours()):
         za = zd[area_of == a]
         if za.size >= 2:
             ratios.append(metrics.hex_ratio(c, za))
             cover.append(metrics.coverage_fraction(c, za))
+            samples = metrics.area_samples(c, holes=holes)
+            best = metrics.lloyd(samples, int(n_of[a]), rng)  # as many units as were released
+            cvt.append(metrics.cvt_ratio(samples, za, best))
     return {
         "min_separation_m": _r(metrics.min_separation(zd), 3),
         "nn_mean_m": _r(nn_mean, 3),
         "nn_cv": _r(nn_cv),
         "hex_ratio": _r(float(np.mean(ratios))) if ratios else None,
         "coverage_fraction": _r(float(np.mean(cover))) if cover else None,
+        "cvt_ratio": _r(float(np.mean(cvt))) if cvt else None,
     }
 
 

@@ -47,3 +47,35 @@ def test_inside_fraction_and_convergence_time():
     assert math.isnan(metrics.convergence_time(t, np.full((5, 2), 3.0), 2.0))
     with pytest.raises(ValueError, match="not finite"):
         metrics.min_separation(np.array([0j, np.nan]))
+
+
+def test_lloyd_puts_four_units_at_the_centres_of_a_squares_quadrants():
+    """The known optimum of the mean distance for 4 points in a square: its quadrants' centres."""
+    g = metrics.area_samples(SQUARE, grid=100)
+    z = metrics.lloyd(g, 4, np.random.default_rng(0))
+    expected = np.array([250 + 250j, 750 + 250j, 250 + 750j, 750 + 750j])
+    # within 2 % of the side: the lattice of samples (10 m) and the stopping tolerance
+    assert all(np.min(np.abs(expected - p)) < 20.0 for p in z), z
+    assert metrics.cvt_ratio(g, z, z) == 1.0
+
+
+def test_lloyd_keeps_every_unit_inside_a_c_shape_whose_centroid_is_outside():
+    c_shape = Contour([0j, 600 + 0j, 600 + 150j, 150 + 150j, 150 + 450j, 600 + 450j, 600 + 600j,
+                       600j])
+    assert c_shape.winding_number([c_shape.centroid])[0] == 0  # the centroid lies outside
+    g = metrics.area_samples(c_shape, grid=100)
+    z = metrics.lloyd(g, 12, np.random.default_rng(1))
+    assert c_shape.winding_number(z).all()
+    # a clump at one tip covers the arms badly: more than 1.3 times the reference's mean distance
+    clump = 40 + 40j + 10 * np.arange(12)
+    assert metrics.cvt_ratio(g, clump, z) > 1.3
+    rng = np.random.default_rng(2)
+    random_drop = g[rng.choice(g.size, 12, replace=False)]
+    assert metrics.cvt_ratio(g, random_drop, z) > 1.0  # the reference is better than chance
+
+
+def test_area_samples_leave_out_the_holes():
+    hole = Contour([400 + 400j, 600 + 400j, 600 + 600j, 400 + 600j])
+    g = metrics.area_samples(SQUARE, grid=50, holes=(hole,))
+    assert not hole.winding_number(g).any()
+    assert g.size == pytest.approx(50 * 50 * (1 - 0.04), rel=0.05)  # the hole is 4 % of the area
