@@ -36,7 +36,7 @@ CAN_KINDS = ("unknown_id", "standard_id", "wrong_dlc", "out_of_range", "remote",
 EXTREMES = (math.nan, math.inf, -math.inf, 1e38, -1e38, 0.0)
 
 
-def _valid(rng: random.Random, target: int) -> M.MAVLink_message:
+def _valid(rng: random.Random, target: int) -> mavlink.MAVLink_message:
     """A well-formed message a vehicle, agent or hub acts on, with extreme field values."""
     x = rng.choice(EXTREMES)
     i32 = rng.choice((2**31 - 1, -(2**31), 0))

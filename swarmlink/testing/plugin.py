@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import pytest
 
@@ -88,6 +88,27 @@ def pytest_runtest_teardown(item: pytest.Item) -> Iterator[None]:
     return result
 
 
+class _Closable(Protocol):
+    def close(self) -> None: ...
+
+
+C = TypeVar("C", bound=_Closable)
+
+
+def _closed_at_teardown(build: Callable[..., C]) -> Iterator[Callable[..., C]]:
+    """A factory fixture's body: what ``build`` made is closed at teardown, last made first."""
+    made: list[C] = []
+
+    def make(*args: Any, **kw: Any) -> C:
+        made.append(build(*args, **kw))
+        return made[-1]
+
+    make.__doc__ = build.__doc__
+    yield make
+    for obj in reversed(made):
+        obj.close()
+
+
 @pytest.fixture
 def swarmlink_processes(tmp_path: Path) -> Iterator[Processes]:
     """Child processes of your own, each up once it prints its ready line (``start(name, argv)``,
@@ -131,20 +152,14 @@ def swarmlink_radios(swarmlink_can_bus: CanBus) -> Iterator[Callable[..., Radios
     from swarmlink.parts.radio import table53
     from swarmlink.testing.bus import Radios, node_configs
 
-    made: list[Radios] = []
-
     def make(n: int = 2, law: str | None = None, role: str = "peer",
              channel: ChannelParams | None = None,
              positions_m: Sequence[Sequence[float]] | None = None, seed: int = 0,
              first_id: int = 1, **node: float | int) -> Radios:
-        radios = Radios(swarmlink_can_bus.spec, node_configs(n, law, role, first_id, **node),
-                        channel or table53.STATIC, positions_m, seed)
-        made.append(radios)
-        return radios
+        return Radios(swarmlink_can_bus.spec, node_configs(n, law, role, first_id, **node),
+                      channel or table53.STATIC, positions_m, seed)
 
-    yield make
-    for radios in reversed(made):
-        radios.close()
+    yield from _closed_at_teardown(make)
 
 
 @pytest.fixture
@@ -154,16 +169,10 @@ def swarmlink_sitl(swarmlink_processes: Processes) -> Iterator[Callable[..., Sit
     station with ``step_to``, ``wait_message``, ``wait_altitude``, ``wait_position_within``."""
     from swarmlink.testing.mavlink import start_sitl
 
-    made: list[Sitl] = []
-
     def make(**kw: Any) -> Sitl:
-        sitl = start_sitl(swarmlink_processes, **kw)
-        made.append(sitl)
-        return sitl
+        return start_sitl(swarmlink_processes, **kw)
 
-    yield make
-    for sitl in reversed(made):
-        sitl.close()
+    yield from _closed_at_teardown(make)
 
 
 @pytest.fixture
