@@ -91,7 +91,7 @@ class Radios:
             raise ParameterError("radios: expected at least one node")
         ids = [c.node_id for c in configs]
         n = len(ids)
-        if positions_m is None:  # a line 10 m apart: every pair in range of the default channel
+        if positions_m is None:  # a line 10 m apart: neighbours hear each other at about -79 dBm
             positions_m = [(10.0 * k, 0.0, 0.0) for k in range(n)]
         pos = np.asarray(positions_m, dtype=float)
         if pos.shape not in ((n, 2), (n, 3)):
