@@ -10,12 +10,14 @@ whenever the roots differ — :func:`lemma_4_3_4_check` shows the case on the le
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from swarmlink.errors import ParameterError
+from swarmlink.laws import forces
 from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import Area, FormationParams
 
@@ -257,6 +259,7 @@ def release_altitude_glider(t_m_s: float, sink_rate_m_s: float) -> float:
 # --- parameter suggestion (Remark 4.3.5) ----------------------------------------------------------
 #: Fraction of the stage-1 circle's radius the stage-1 cluster may fill (suggest_params' k_M cap).
 STAGE1_FILL = 0.7
+OBSTACLE_MARGIN = 2.0  # k_O: twice the force that balances the pushes toward an obstacle
 
 
 def stage1_cluster_radius(n_units: int, k_M: float, k_A1: float, length: float) -> float:
@@ -290,6 +293,28 @@ def hex_spacing(area_m2: float, n_units: int) -> float:
     return math.sqrt(2 * _pos("area_m2", area_m2) / (math.sqrt(3) * n_units))
 
 
+def obstacle_weight(contour: Contour, obstacles: Sequence[Contour], k_R2: float, k_M: float,
+                    a: float, standoff_m: float) -> float:
+    """k_O of (4.4.6) that holds a unit ``standoff_m`` outside every obstacle's edge (our choice;
+    the thesis gives no rule). There the obstacle's 1/r³ field must outweigh what pushes a unit
+    toward it: the area's contour repulsion F_R2 (3.1.9), at most, and one neighbour at the hex
+    spacing ``a`` under k_M/a². ``OBSTACLE_MARGIN`` times the balance; the field falls as the cube
+    of the distance, so a few standoffs out it no longer empties the obstacle's surroundings.
+    The ring of test points is each boundary sample moved ``standoff_m`` away from the obstacle's
+    centroid: exact for a star-shaped obstacle, close for others."""
+    need = 0.0
+    for o in obstacles:
+        out = o.z - o.centroid
+        ring = o.z + standoff_m * out / np.abs(out)
+        ring = ring[contour.winding_number(ring).astype(bool)]  # where a unit can be
+        if ring.size == 0:
+            continue
+        push = np.abs(forces.contour_repulsion(ring, contour, k_R2, inside=np.ones(ring.size)))
+        hold = np.abs(forces.contour_kernel(ring, o, 4))
+        need = max(need, float(np.max((push + k_M / a**2) / hold)))
+    return OBSTACLE_MARGIN * need
+
+
 def suggest_params(
     contour: Contour,
     n_units: int,
@@ -298,6 +323,7 @@ def suggest_params(
     omega_rad_s: float = 0.3,
     d_0: float = 0.0,
     circle: tuple[complex, float] | None = None,
+    obstacles: Sequence[Contour] = (),
 ) -> Suggestion:
     """Weights by Remark 4.3.5 where it decides, scaled from §4.5.1 where it does not.
 
@@ -311,7 +337,8 @@ def suggest_params(
     of radius ≈ (N k_M/(k_A1 l))^{1/3} (448 m against 465 m measured in the §4.5.2 shape-2 run),
     which must fit in
     ``STAGE1_FILL`` × r_c. The thesis' own cohesion limit (``cohesive``) is stricter; §4.5.1's
-    weights exceed it too, and still switch.
+    weights exceed it too, and still switch. With ``obstacles``, k_O by :func:`obstacle_weight`
+    at a standoff of d_0 (1 m if d_0 is 0); without, 0.
     """
     if n_units < 2:
         raise ParameterError(f"n_units={n_units!r}: suggest_params needs at least 2 units")
@@ -324,12 +351,14 @@ def suggest_params(
     k_A1 = stiffness / length
     a = hex_spacing(contour.area, n_units)
     k_M = min(0.1 * stiffness * a**3, STAGE1_FILL**3 * stiffness * r_c**3 / n_units)
+    k_O = obstacle_weight(contour, obstacles, k_M / a, k_M, a, d_0 or 1.0) if obstacles else 0.0
     params = FormationParams(
         k_A1=k_A1,
         k_A2=4 * k_A1,
         k_R2=k_M / a,
         k_M=k_M,
         k_F=thesis_damping(m, k_A1, length),
+        k_O=k_O,
         m=m,
         d_0=d_0,
     )

@@ -178,7 +178,8 @@ class Scenario:
             try:
                 if area.weights is None:
                     params = suggest_params(
-                        contour, area.units, m=ctl.mass_kg, d_0=ctl.d_0_m
+                        contour, area.units, m=ctl.mass_kg, d_0=ctl.d_0_m,
+                        obstacles=self.obstacle_contours(),
                     ).params
                 else:
                     w = area.weights

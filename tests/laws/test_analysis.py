@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from swarmlink.errors import ParameterError
-from swarmlink.laws import analysis
+from swarmlink.laws import analysis, forces
+from swarmlink.laws.analysis import OBSTACLE_MARGIN, hex_spacing, obstacle_weight, suggest_params
 from swarmlink.laws.contour import Contour
 
 
@@ -97,3 +98,22 @@ def test_suggest_params_follows_remark_4_3_5():
     assert r_eq <= analysis.STAGE1_FILL * s.r_c_m * (1 + 1e-9)
     with pytest.raises(ParameterError, match="n_units=1"):
         analysis.suggest_params(c, 1)
+
+
+def test_automatic_k_o_outweighs_the_pushes_toward_an_obstacle_at_d0_from_its_edge():
+    """k_O (4.4.6) by obstacle_weight: at d_0 outside the obstacle its field is OBSTACLE_MARGIN
+    times what can push a unit in (the area's contour repulsion and one neighbour's k_M/a²)."""
+    area = Contour.appendix_i(a=5, b=1, c=0.5, d=60)
+    obstacle = Contour.appendix_i(a=4, c=0, d=50 / 3)  # a circle of radius 50 m at the centre
+    plain = suggest_params(area, 12, d_0=10.0)
+    assert plain.params.k_O == 0.0
+    with_obstacle = suggest_params(area, 12, d_0=10.0, obstacles=[obstacle])
+    p = with_obstacle.params
+    assert (p.k_A1, p.k_R2, p.k_M) == (plain.params.k_A1, plain.params.k_R2, plain.params.k_M)
+    a = hex_spacing(area.area, 12)
+    ring = 60.0 * np.exp(1j * np.linspace(0, 2 * np.pi, 36, endpoint=False))  # 10 m out
+    hold = np.abs(forces.obstacle(ring, obstacle, p.k_O))
+    push = np.abs(forces.contour_repulsion(ring, area, p.k_R2, inside=np.ones(36))) + p.k_M / a**2
+    # the weakest point of the ring still holds with the margin (1 % for the ring's sampling)
+    assert (hold / push).min() == pytest.approx(OBSTACLE_MARGIN, rel=0.01)
+    assert p.k_O == pytest.approx(obstacle_weight(area, [obstacle], p.k_R2, p.k_M, a, 10.0))

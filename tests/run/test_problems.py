@@ -11,6 +11,7 @@ import pytest
 
 from swarmlink import scenario
 from swarmlink.adapters.contracts import SetpointKind, TickRecord
+from swarmlink.run.fast import run_fast
 from swarmlink.run.outputs import summary
 from swarmlink.run.recording import Recorder
 from swarmlink.run.scoring import air_separation, outcome
@@ -102,3 +103,19 @@ def test_air_separation_is_the_closest_approach_of_two_gliders_in_the_air(tmp_pa
     result = outcome(scn, rec, None, 60.0, [])
     assert result["metrics"]["min_air_separation_m"] == 3.0 and result["metrics"]["air_conflicts"] == 1
     assert _kinds(result)["air_conflicts"] == [1, 2]
+
+
+@pytest.mark.slow
+def test_automatic_weights_keep_every_touchdown_d0_out_of_an_obstacle(tmp_path):
+    """The default field with a 50 m-radius obstacle at its centre, weights "auto": with k_O = 0
+    (as before) unit 7 landed 25 m from the centre, inside it, and the score said 1.0."""
+    text = DEFAULT.replace("obstacles = []", "[[obstacles]]\nshape = { a = 4, c = 0, d = 16.667 }"
+                           "\ncenter_m = [0, 0]")
+    result = run_fast(scenario.loads(text, "obstacle.toml"), tmp_path, progress=False)
+    d0 = 10.0
+    nearest = min(abs(complex(u["touchdown"]["x_m"], u["touchdown"]["y_m"])) for u in result["units"])
+    assert nearest >= 50.0 + d0, nearest  # measured 75.8 m
+    assert result["metrics"]["inside_fraction"] == 1.0
+    assert "landed_in_obstacle" not in _kinds(result)
+    # without emptying its surroundings: as close to the Lloyd placement as the plain field's 1.03
+    assert result["metrics"]["cvt_ratio"] <= 1.1, result["metrics"]["cvt_ratio"]
