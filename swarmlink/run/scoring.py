@@ -199,10 +199,8 @@ def _closer_than(units: list[dict[str, Any]], d0: float) -> list[int]:
             if u["touchdown"] is not None]
     if len(down) < 2:
         return []
-    z = np.array([zz for _, zz in down], complex)
-    d = np.abs(z[:, None] - z[None, :])
-    np.fill_diagonal(d, np.inf)
-    return [uid for (uid, _), row in zip(down, d, strict=True) if row.min() < d0]
+    nn = metrics.nearest_neighbour([zz for _, zz in down])
+    return [uid for (uid, _), d in zip(down, nn, strict=True) if d < d0]
 
 
 def _units(
