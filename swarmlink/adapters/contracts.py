@@ -135,6 +135,7 @@ class HubCounters:
             "delivered": self.delivered.tolist(), "dropped": self.dropped.tolist(),
             "unknown_datagrams": self.unknown_datagrams, "bad_frames": self.bad_frames,
             "foreign_datagrams": self.foreign_datagrams, "bad_signatures": self.bad_signatures,
+            "rejected": self.rejections(),  # what every process's counters file has
         })  # fmt: skip
 
     def rejections(self) -> dict[str, int]:

@@ -20,7 +20,7 @@ from pathlib import Path
 import can
 
 from swarmlink.adapters.can import FRAME_ID_MASK, database, decode, frame_id
-from swarmlink.adapters.contracts import HubCounters, read_rejections
+from swarmlink.adapters.contracts import read_rejections
 from swarmlink.adapters.mavlink.codec import Encoder, mavlink
 from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP, POSITION_ONLY, VELOCITY_ONLY
 from swarmlink.adapters.mavlink.transport import UdpTransport
@@ -194,9 +194,6 @@ def fuzz_swarm(procs: Processes, work_dir: Path, count: int, seed: int = 0) -> l
         growth = rss_mb(child.proc.pid) - rss0[child.name]
         child.stop()
         rejected = read_rejections(work_dir / counters)
-        if name == "hub":
-            hub_counters = HubCounters.read(work_dir / counters, 2)
-            rejected = None if hub_counters is None else hub_counters.rejections()
         log_text = child.log_path.read_text() if child.log_path is not None else ""
         sent = 2 * count if name == "agent" else count
         results.append(FuzzResult(name, sent, alive, growth, rejected, "Traceback" in log_text,
