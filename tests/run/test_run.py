@@ -161,13 +161,20 @@ def _reference_hex(out_dir: Path) -> float:
     return metrics.hex_ratio(area.contour, np.array(list(last.values())))
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_run(tmp_path: Path, *args: str, sig: int = signal.SIGINT) -> tuple[int, str, Path]:
     """``swarmlink run`` as a user starts it, stopped with ``sig`` (to it alone; Ctrl-C's SIGINT
     by default) once its tlog, in the staging folder beside ``--out``, has grown past 20 kB, i.e.
     mid-flight; its exit code, its stdout and its run folder."""
     out = tmp_path / "run"
+    # a shell's background job inherits SIGINT ignored, and Python then keeps it ignored: give the
+    # run Ctrl-C as a terminal would, whoever started pytest
     p = subprocess.Popen([sys.executable, "-m", "swarmlink", "run", *args, "--out", str(out),
-                          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_default_sigint)
     end = time.monotonic() + 120.0
     while p.poll() is None:
         tlogs = list(tmp_path.glob(".run.*.partial/flight.tlog"))
