@@ -259,6 +259,9 @@ def release_altitude_glider(t_m_s: float, sink_rate_m_s: float) -> float:
 # --- parameter suggestion (Remark 4.3.5) ----------------------------------------------------------
 #: Fraction of the stage-1 circle's radius the stage-1 cluster may fill (suggest_params' k_M cap).
 STAGE1_FILL = 0.7
+#: suggest_params(grow_circle=True) grows a stage-1 circle whose cap would cut k_M below this share
+#: of the spreading k_M (docs/theory.md §14)
+CIRCLE_GROW_BELOW = 0.5
 OBSTACLE_MARGIN = 2.0  # k_O: twice the force that balances the pushes toward an obstacle
 
 
@@ -280,6 +283,7 @@ class Suggestion:
     Delta_m: float
     cohesion_limit: float  # Prop 4.3.3: k_M/k_A1 below this keeps the X swarm cohesive
     hex_spacing_m: float  # spacing of N units hex-packed in the whole area
+    circle: tuple[complex, float]  # the stage-1 circle these weights are for
 
     @property
     def cohesive(self) -> bool:
@@ -322,7 +326,8 @@ def suggest_params(
     m: float = 100.0,
     omega_rad_s: float = 0.3,
     d_0: float = 0.0,
-    circle: tuple[complex, float] | None = None,
+    steered: Contour | None = None,
+    grow_circle: bool = False,
     obstacles: Sequence[Contour] = (),
 ) -> Suggestion:
     """Weights by Remark 4.3.5 where it decides, scaled from §4.5.1 where it does not.
@@ -339,18 +344,29 @@ def suggest_params(
     ``STAGE1_FILL`` × r_c. The thesis' own cohesion limit (``cohesive``) is stricter; §4.5.1's
     weights exceed it too, and still switch. With ``obstacles``, k_O by :func:`obstacle_weight`
     at a standoff of d_0 (1 m if d_0 is 0); without, 0.
+
+    ``steered``: the contour the reference points are steered into (the guarded area; default
+    ``contour``); its stage-1 circle is the one the switch is judged on. With ``grow_circle``, a
+    circle too small for a k_M that spreads the swarm (a C shape, a thin strip: the cap would cut
+    k_M below ``CIRCLE_GROW_BELOW`` of the spreading value) grows about its centre until the
+    cluster of the spreading k_M fits; units outside the area at the switch are pulled in by
+    stage 2 (docs/theory.md §14). The chapter-4 reproductions keep the thesis' circle.
     """
     if n_units < 2:
         raise ParameterError(f"n_units={n_units!r}: suggest_params needs at least 2 units")
-    _, r_c = circle if circle is not None else contour.stage1_circle
+    steered = contour if steered is None else steered
+    centre, r_c = steered.stage1_circle
     length = contour.length
-    d_m = hex_spacing(math.pi * r_c**2, n_units)  # N units hex-packed in the stage-1 circle
-    ratio = 1.01 * x_swarm_ratio(n_units)
-    delta = d_m / (1 + ratio)
     stiffness = _pos("m", m) * _pos("omega_rad_s", omega_rad_s) ** 2  # k_A1 l(γ), N/m
     k_A1 = stiffness / length
     a = hex_spacing(contour.area, n_units)
-    k_M = min(0.1 * stiffness * a**3, STAGE1_FILL**3 * stiffness * r_c**3 / n_units)
+    spreading = 0.1 * stiffness * a**3
+    if grow_circle and STAGE1_FILL**3 * stiffness * r_c**3 / n_units < CIRCLE_GROW_BELOW * spreading:
+        r_c = stage1_cluster_radius(n_units, spreading, k_A1, length) / STAGE1_FILL
+    k_M = min(spreading, STAGE1_FILL**3 * stiffness * r_c**3 / n_units)
+    d_m = hex_spacing(math.pi * r_c**2, n_units)  # N units hex-packed in the stage-1 circle
+    ratio = 1.01 * x_swarm_ratio(n_units)
+    delta = d_m / (1 + ratio)
     k_O = obstacle_weight(contour, obstacles, k_M / a, k_M, a, d_0 or 1.0) if obstacles else 0.0
     params = FormationParams(
         k_A1=k_A1,
@@ -363,5 +379,6 @@ def suggest_params(
         d_0=d_0,
     )
     return Suggestion(
-        params, r_c, d_m, delta, d_m - delta, cohesion_limit(delta, length, n_units), a
+        params, r_c, d_m, delta, d_m - delta, cohesion_limit(delta, length, n_units), a,
+        (centre, r_c),
     )

@@ -218,16 +218,26 @@ class Contour:
         return complex(cx, cy), float(math.hypot(bx - cx, by - cy))
 
     @cached_property
+    def centroid_well_inside(self) -> bool:
+        """z_c is inside γ with r_c at least half the largest inscribed radius: the thesis' z_c-based
+        constructions (stage-1 circle, attraction toward z_c) hold (docs/theory.md §5)."""
+        return self.r_c >= 0.5 * self.inscribed_circle[1] and self.r_c > 0
+
+    @cached_property
     def stage1_circle(self) -> tuple[complex, float]:
         """The stage-1 circle (§4.2): (z_c, r_c) as in the thesis while z_c sits well inside; else the
-        largest inscribed circle, which is what the thesis picked by hand for such areas (§4.5.3).
-
-        "Well inside" means r_c is at least half the largest inscribed radius.
-        """
-        pole, r_max = self.inscribed_circle
-        if self.r_c >= 0.5 * r_max:
+        largest inscribed circle, which is what the thesis picked by hand for such areas (§4.5.3)."""
+        if self.centroid_well_inside:
             return self.centroid, self.r_c
-        return pole, r_max
+        return self.inscribed_circle
+
+    def nearest_points(self, z: npt.ArrayLike) -> np.ndarray:
+        """The point of the contour line nearest to each of ``z`` (complex, one per point)."""
+        zz = np.asarray(z, dtype=np.complex128).ravel()
+        line = self._poly.exterior
+        at = shapely.line_locate_point(line, shapely.points(zz.real, zz.imag))
+        xy = shapely.get_coordinates(shapely.line_interpolate_point(line, at))
+        return xy[:, 0] + 1j * xy[:, 1]
 
     def winding_number(self, z: npt.ArrayLike) -> np.ndarray:
         """n(γ, z) (2.3.13) for N points at once: 1 inside, 0 outside, as int8.

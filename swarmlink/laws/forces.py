@@ -107,12 +107,40 @@ def attraction(
     (computed if not given); pass all-zeros for stage 1's always-on F_A1 (4.2.11). ``toward`` moves
     the attraction centre from z_c to another point (the stage-1 circle's centre, see
     :attr:`Contour.stage1_circle`).
+
+    Where z_c is not well inside γ (a C or U shape: :attr:`Contour.centroid_well_inside`), a pull
+    toward z_c would hold a unit outside; the law is then :func:`nearest_point_attraction`.
     """
     z = _check_z(z)
     k_a = _check_weight(k_a, "k_a")
     n = contour.winding_number(z) if inside is None else np.asarray(inside)
+    if toward is None and not contour.centroid_well_inside:
+        return nearest_point_attraction(z, contour, k_a, n)
     centre = contour.centroid if toward is None else complex(toward)
     return k_a * (1 - n) * contour.length * (centre - z)
+
+
+def nearest_point_attraction(
+    z: npt.ArrayLike, contour: Contour, k_a: float, inside: np.ndarray | None = None
+) -> np.ndarray:
+    """k_a (1 − n) l(γ) (s_i + r) ê_i: 3.1.8 aimed at the nearest point of γ instead of z_c.
+
+    s_i is the distance to γ, ê_i its direction and r the largest inscribed radius. On a circle
+    this is 3.1.8 exactly (the nearest point lies on the ray to z_c, and s_i + r = |z_c − z_i|);
+    on any shape it brings a unit outside in where it is closest, so a centroid outside the
+    area (a C or U shape) holds nobody outside (docs/theory.md §6).
+    """
+    z = _check_z(z)
+    k_a = _check_weight(k_a, "k_a")
+    n = contour.winding_number(z) if inside is None else np.asarray(inside)
+    out = np.zeros(z.shape, dtype=np.complex128)
+    idx = np.flatnonzero(n == 0)
+    if idx.size and k_a:
+        gap = contour.nearest_points(z[idx]) - z[idx]
+        s = np.abs(gap)
+        e = np.where(s > 0, gap / np.where(s > 0, s, 1.0), 0)
+        out[idx] = k_a * contour.length * (s + contour.inscribed_circle[1]) * e
+    return out
 
 
 def contour_repulsion(

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from swarmlink.adapters.contracts import TRACK_COLUMNS, TickRecord, write_json
 from swarmlink.laws.formation import Stage
+from swarmlink.parts.agent.config import guarded_areas
 from swarmlink.reproduce.plots import draw_areas
 from swarmlink.run.recording import Recorder
 from swarmlink.run.scoring import KEEP_UP_RATIO
@@ -85,7 +86,8 @@ def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) ->
     fig = Figure(figsize=(8, 7), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     draw_areas(
-        ax, scn.contours(), scn.obstacle_contours(), [a.circle for a in scn.formation_areas()]
+        ax, scn.contours(), scn.obstacle_contours(),
+        [a.circle for a in guarded_areas(scn.formation_areas(), scn.controller.guard_m)],
     )
     _draw_paths(ax, rec.tracks)
     z0 = scn.release_positions()

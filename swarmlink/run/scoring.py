@@ -14,6 +14,7 @@ import numpy as np
 
 from swarmlink.adapters.contracts import HubCounters
 from swarmlink.laws import analysis, metrics
+from swarmlink.parts.agent.config import guarded_areas
 from swarmlink.parts.agent.controller import LANDED_ALT_M
 from swarmlink.parts.radio.host import RADIO_PERIOD_S
 from swarmlink.parts.vehicle.airframe import sink_rate_m_s
@@ -48,7 +49,7 @@ def release_altitude_bound_m(scn: Scenario) -> float:
     z0 = scn.release_positions()
     assignment = scn.assignment()
     worst = 0.0
-    for a, area in enumerate(scn.formation_areas()):
+    for a, area in enumerate(guarded_areas(scn.formation_areas(), scn.controller.guard_m)):
         zz = z0[assignment == a]
         if zz.size < 2 or not area.params.two_stage:
             continue

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmlink.errors import ParameterError, ScenarioError
+from swarmlink.errors import ContourError, ParameterError, ScenarioError
 from swarmlink.laws.analysis import suggest_params, thesis_damping
 from swarmlink.laws.channel import ChannelParams
 from swarmlink.laws.contour import Contour
@@ -171,16 +171,25 @@ class Scenario:
 
     def formation_areas(self) -> list[Area]:
         """Each area's contour and controller: ``auto`` weights from analysis.suggest_params, given
-        weights with k_F = thesis_damping (§4.5) unless set; d_0, d_c from the controller."""
+        weights with k_F = thesis_damping (§4.5) unless set; d_0, d_c from the controller.
+
+        Auto weights are sized for the stage-1 circle of the guarded contour, where the switch is
+        judged, and carry that circle (docs/theory.md §14, §17); an inset that leaves nothing falls
+        back to the real area, and preflight says why."""
         ctl = self.controller
         out = []
         for i, (area, contour) in enumerate(zip(self.areas, self.contours(), strict=True)):
             try:
                 if area.weights is None:
-                    params = suggest_params(
-                        contour, area.units, m=ctl.mass_kg, d_0=ctl.d_0_m,
-                        obstacles=self.obstacle_contours(),
-                    ).params
+                    try:
+                        steered = contour.inset(ctl.guard_m)
+                    except ContourError:
+                        steered = contour
+                    sug = suggest_params(
+                        contour, area.units, m=ctl.mass_kg, d_0=ctl.d_0_m, steered=steered,
+                        grow_circle=True, obstacles=self.obstacle_contours(),
+                    )
+                    params, circle = sug.params, sug.circle
                 else:
                     w = area.weights
                     k_F = w.get("k_F")
@@ -198,10 +207,11 @@ class Scenario:
                         k_AC=w.get("k_AC", 0.0),
                         k_O=w.get("k_O", 0.0),
                     )
+                    circle = None  # the guarded contour's own (parts.agent.config.guarded_areas)
                 params = params.with_(d_0=ctl.d_0_m, d_c=ctl.d_c_m)
             except ParameterError as err:
                 raise ScenarioError(f"{self.source}: areas[{i}].weights: {err}") from err
-            out.append(Area(contour, params))
+            out.append(Area(contour, params, circle))
         return out
 
     def release_positions(self) -> np.ndarray:

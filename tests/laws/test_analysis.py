@@ -117,3 +117,24 @@ def test_automatic_k_o_outweighs_the_pushes_toward_an_obstacle_at_d0_from_its_ed
     # the weakest point of the ring still holds with the margin (1 % for the ring's sampling)
     assert (hold / push).min() == pytest.approx(OBSTACLE_MARGIN, rel=0.01)
     assert p.k_O == pytest.approx(obstacle_weight(area, [obstacle], p.k_R2, p.k_M, a, 10.0))
+
+
+def test_a_c_shape_gets_a_stage_1_circle_that_holds_a_spreading_swarm():
+    """Where the centroid is outside (a C shape), the largest inscribed circle of the guarded area
+    (53 m here) would cap k_M so low that stage 2 never spreads 24 units; the circle grows about
+    the pole until the cluster of the spreading k_M = 0.1 m ω² a³ fits (docs/theory.md §14)."""
+    c = Contour.from_points([[-300, -300], [300, -300], [300, -150], [-150, -150], [-150, 150],
+                             [300, 150], [300, 300], [-300, 300]], max_segment_m=5.0)
+    steered = c.inset(35.0)
+    s = suggest_params(c, 24, m=100, d_0=10.0, steered=steered, grow_circle=True)
+    pole, r_in = steered.inscribed_circle
+    assert s.circle[0] == pole and s.circle[1] > 2 * r_in
+    a = hex_spacing(c.area, 24)
+    assert s.params.k_M == pytest.approx(0.1 * 100 * 0.3**2 * a**3)
+    r_eq = analysis.stage1_cluster_radius(24, s.params.k_M, s.params.k_A1, c.length)
+    assert r_eq == pytest.approx(analysis.STAGE1_FILL * s.circle[1])
+    assert suggest_params(c, 24, steered=steered).circle == steered.stage1_circle  # not asked to
+    # the default field's circle holds 12 units under 0.73 of the spreading k_M: kept
+    pent = Contour.appendix_i(a=5, b=1, c=0.5, d=60)
+    kept = suggest_params(pent, 12, steered=pent.inset(35.0), grow_circle=True)
+    assert kept.circle == pent.inset(35.0).stage1_circle

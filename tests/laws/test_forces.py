@@ -191,3 +191,42 @@ def test_no_units_give_no_forces() -> None:
     for f in (forces.inter_member(none, 1e4), forces.inter_member(none, 1e4, known=np.zeros((0, 0))),
               forces.contour_repulsion(none, c, 1e3), forces.attraction(none, c, 1e-3)):
         assert f.shape == (0,) and f.dtype == np.complex128
+
+
+C_SHAPE = Contour.from_points(
+    [[-300, -300], [300, -300], [300, -150], [-150, -150], [-150, 150], [300, 150],
+     [300, 300], [-300, 300]], max_segment_m=5.0,
+)  # fmt: skip
+
+
+def test_nearest_point_attraction_is_3_1_8_on_a_circle():
+    circle = Contour.appendix_i(4, c=0, d=50, K=2000)
+    z = np.array([300 + 0j, -200 + 400j, 10 - 160j])
+    thesis = forces.attraction(z, circle, 2.0)
+    nearest = forces.nearest_point_attraction(z, circle, 2.0)
+    # a K-gon's nearest point (the foot on an edge) lies off the ray to z_c by up to π/K = 1.6e-3 rad
+    np.testing.assert_allclose(nearest, thesis, rtol=2e-3)
+
+
+def test_a_c_shape_pulls_a_unit_in_the_mouth_into_the_nearest_arm():
+    assert not C_SHAPE.centroid_well_inside and not C_SHAPE.winding_number([C_SHAPE.centroid])[0]
+    # in the mouth: above the south arm, below the north one, and at the centroid (130 m from the spine)
+    z = np.array([150 - 140j, 150 + 140j, C_SHAPE.centroid])
+    f = forces.attraction(z, C_SHAPE, 1.0, C_SHAPE.winding_number(z))
+    assert f[0].imag < 0 and abs(f[0].real) < 1e-6 * abs(f[0])  # south, into the south arm
+    assert f[1].imag > 0 and abs(f[1].real) < 1e-6 * abs(f[1])  # north, into the north arm
+    assert f[2].real < 0  # from the centroid (outside): west, into the spine
+    # the thesis' law would hold the centroid unit where it is, and pull the others to it
+    assert forces.attraction(
+        z[2:], C_SHAPE, 1.0, np.zeros(1), toward=C_SHAPE.centroid
+    )[0] == 0  # fmt: skip
+
+
+def test_a_unit_outside_a_c_shape_reaches_it_under_the_stage_2_attraction():
+    z, v = np.array([150 + 0j, 600 + 50j, -700 - 500j]), np.zeros(3, complex)
+    for _ in range(4000):  # m = 1, k_f = 3: critically damped enough to settle within 40 s
+        n = C_SHAPE.winding_number(z)
+        u = forces.attraction(z, C_SHAPE, 1e-3, n) - forces.damping(v, 3.0)
+        v = v + u * 0.01
+        z = z + v * 0.01
+    assert C_SHAPE.winding_number(z).all()

@@ -322,8 +322,11 @@ def test_formation_areas_resolve_weights(tmp_path):
     ) + "[controller]\nmass_kg = 3\nd_0_m = 12\nd_c_m = 500\n"  # fmt: skip
     scn = _loads(text, tmp_path)
     auto, given = scn.formation_areas()
-    suggested = suggest_params(auto.contour, 12, m=3.0, d_0=12.0).params
-    assert auto.params == suggested.with_(d_c=500.0)
+    # sized for the contour the references are steered into, which is also whose circle is judged
+    steered = auto.contour.inset(scn.controller.guard_m)
+    suggestion = suggest_params(auto.contour, 12, m=3.0, d_0=12.0, steered=steered, grow_circle=True)
+    assert auto.params == suggestion.params.with_(d_c=500.0)
+    assert auto.circle == suggestion.circle and given.stage1_circle is None
     p = given.params
     assert (p.k_A1, p.k_A2, p.k_R2, p.k_M, p.k_O, p.k_AC) == (0.01, 0.04, 5, 100, 2, 0)
     assert p.k_F == pytest.approx(thesis_damping(3.0, 0.01, given.contour.length))

@@ -17,9 +17,10 @@ MAX_CATCHUP = 5
 
 def guarded_areas(areas: list[Area], guard_m: float) -> tuple[Area, ...]:
     """The areas the agents steer reference points into: each inset by ``guard_m``, so a glider
-    circling its reference lands inside the real area. The weights and the stage-1 circle stay the
-    real area's (docs/theory.md §5, §17)."""
-    return tuple(Area(a.contour.inset(guard_m), a.params, a.circle) for a in areas)
+    circling its reference lands inside the real area. The weights stay the real area's; the
+    stage-1 circle is the inset's own (or the one given by hand), so "gathered" and "inside" are
+    judged on the contour the references are steered into (docs/theory.md §5, §17)."""
+    return tuple(Area(a.contour.inset(guard_m), a.params, a.stage1_circle) for a in areas)
 
 
 @dataclass(frozen=True)

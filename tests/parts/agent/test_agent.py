@@ -4,12 +4,13 @@ import dataclasses
 import math
 import random
 
+import numpy as np
 import pytest
 
 from swarmlink import scenario
 from swarmlink.adapters.mavlink.codec import Encoder, mavlink
 from swarmlink.adapters.mavlink.messages import POSITION_ONLY, VELOCITY_ONLY
-from swarmlink.parts.agent.config import AgentConfig
+from swarmlink.parts.agent.config import AgentConfig, guarded_areas
 from swarmlink.parts.agent.endpoint import COMP_AGENT
 from swarmlink.parts.agent.node import Agent
 
@@ -138,3 +139,15 @@ def test_landed_is_the_vehicles_word_not_a_height(agent: Agent, position_datagra
     agent.on_vehicle(Encoder(1, 1).pack(landed), 0.15)
     agent.on_vehicle(position_datagram(1, -800, 0, alt_m=0.0), 0.15)
     assert agent.tick(0.2).record.setpoint == "none"
+
+
+def test_the_agents_judge_the_switch_on_the_circle_of_the_area_they_steer_into():
+    """The stage-1 circle is the guarded contour's, so a reference inside the circle is also inside
+    the contour stage 2 steers it into (docs/theory.md §5, §17)."""
+    default = scenario.default()
+    (area,) = guarded_areas(default.formation_areas(), default.controller.guard_m)
+    centre, radius = area.circle
+    real = default.contours()[0]
+    assert radius == pytest.approx(real.stage1_circle[1] - default.controller.guard_m, abs=0.5)
+    rim = centre + radius * np.exp(1j * np.linspace(0, 2 * np.pi, 64, endpoint=False))
+    assert area.contour.winding_number(rim * (1 - 1e-6)).all()
