@@ -25,12 +25,13 @@ FDM_RATE_HZ = 100  # JSBSim steps per sim second: a whole multiple of every cont
 
 
 def release_states(scn: Scenario) -> list[InitialState]:
-    """Where each glider starts: the release pattern at the release altitude above the origin."""
+    """Where each glider starts: the release pattern at its release altitude above the origin."""
     z = scn.release_positions()
     lat, lon, _ = scn.origin.to_geodetic(z.real, z.imag, np.zeros(z.size))
     ground = scn.origin.alt0_m
+    alt = scn.release_altitudes_m()
     return [
-        InitialState(float(lat[k]), float(lon[k]), ground + scn.units.alt_m, float(h),
+        InitialState(float(lat[k]), float(lon[k]), ground + float(alt[k]), float(h),
                      scn.units.airspeed_m_s, terrain_alt_m=ground)
         for k, h in enumerate(scn.release_headings_deg())
     ]

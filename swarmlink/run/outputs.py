@@ -81,6 +81,13 @@ def write_tracks(scn: Scenario, rec: Recorder, out_dir: Path) -> Path:
     return path
 
 
+def _release_text(scn: Scenario) -> str:
+    alt = scn.release_altitudes_m()
+    if alt.min() == alt.max():
+        return f"{alt.min():g} m"
+    return f"{alt.min():g}–{alt.max():g} m, layers {scn.units.layer_m:g} m apart"
+
+
 def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> Path:
     """Area, stage-1 circle, glider paths, reference points, stage switch, touchdowns."""
     fig = Figure(figsize=(8, 7), layout="constrained")
@@ -155,7 +162,7 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
         f"  inside fraction {m['inside_fraction']}, min separation {m['min_separation_m']} m "
         f"(d_0 {scn.controller.d_0_m} m), hex ratio {m['hex_ratio']}, coverage {m['coverage_fraction']}",
         f"  stage switch at t = {m['stage_switch_t_s']} s, {m['stage_switch_alt_m']} m up; release bound "
-        f"{bound_text} (released at {scn.units.alt_m} m)",
+        f"{bound_text} (released at {_release_text(scn)})",
         f"  radio: packet delivery {m['packet_delivery_ratio']} ({m['packets_delivered']} relayed, "
         f"{m['packets_dropped']} dropped), energy {m['radio_energy_mJ']} mJ",
         f"  sim time {m['duration_s']} s; files: {' '.join(_files(out_dir))}",

@@ -210,6 +210,7 @@ def _units(
     """Per unit: its area, release, touchdown and whether it is inside; and (area, touchdown z)
     of every unit deployed."""
     frame, z0, assignment = scn.origin, scn.release_positions(), scn.assignment()
+    alt0 = scn.release_altitudes_m()
     contours, obstacles = scn.contours(), scn.obstacle_contours()
     units: list[dict[str, Any]] = []
     deployed: list[tuple[int, complex]] = []
@@ -220,7 +221,7 @@ def _units(
             "area": scn.areas[int(assignment[k])].name,
             "release": {
                 "lat_deg": _r(float(rel_lat), 7), "lon_deg": _r(float(rel_lon), 7),
-                "x_m": _r(z0[k].real, 3), "y_m": _r(z0[k].imag, 3), "alt_m": scn.units.alt_m,
+                "x_m": _r(z0[k].real, 3), "y_m": _r(z0[k].imag, 3), "alt_m": _r(float(alt0[k]), 3),
             },
             "lost": k in lost,
             "touchdown": None,

@@ -42,7 +42,7 @@ _PLACEMENT_KEYS = ("center_m", "rotation_deg")
 _OBSTACLE_KEYS = SHAPE_SOURCES + _PLACEMENT_KEYS
 _AREA_KEYS = ("name", "units", *SHAPE_SOURCES, *_PLACEMENT_KEYS, "weights")
 _UNITS_KEYS = (
-    "release", "release_center_m", "release_spacing_m", "release_heading_deg", "alt_m",
+    "release", "release_center_m", "release_spacing_m", "release_heading_deg", "alt_m", "layer_m",
     "aircraft", "airspeed_m_s",
 )  # fmt: skip
 _CONTROLLER_KEYS = (
@@ -57,6 +57,10 @@ _MAVLINK_KEYS = ("signing_key",)
 #: a controller faster than the SITL autopilot's 50 Hz control loop sends setpoints nobody reads
 MAX_RATE_HZ = 50.0
 
+
+#: units.layer_m when left out, per metre of d_0: 1.5 d_0 covers d_0 plus the 5 m by which the
+#: default run's gliders strayed from one descent profile (docs/theory.md §17)
+LAYER_PER_D0 = 1.5
 
 def load(path: str | Path) -> Scenario:
     """Read and validate a scenario file; relative shape paths are relative to its folder."""
@@ -84,7 +88,8 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
     origin = top.table("origin", ("lat_deg", "lon_deg", "alt_m"))
     areas = top.array_of_tables("areas", _AREA_KEYS, required=True)
     obstacles = top.array_of_tables("obstacles", _OBSTACLE_KEYS, required=False)
-    units = _units(top.table("units", _UNITS_KEYS, required=False))
+    ctl = top.table("controller", _CONTROLLER_KEYS, required=False)
+    units = _units(top.table("units", _UNITS_KEYS, required=False), _d_0_m(ctl))
     scenario = Scenario(
         name=scn.string("name", "default"),
         seed=scn.integer("seed", 1, ge=0),
@@ -99,7 +104,7 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         areas=tuple(_area(t, i, base) for i, t in enumerate(areas)),
         obstacles=tuple(read_shape(t, base) for t in obstacles),
         units=units,
-        controller=_controller(top.table("controller", _CONTROLLER_KEYS, required=False), units),
+        controller=_controller(ctl, units),
         radio=_radio(top.table("radio", _RADIO_KEYS, required=False)),
         outputs=_outputs(top.table("outputs", _OUTPUTS_KEYS, required=False)),
         mavlink=_mavlink(top.table("mavlink", _MAVLINK_KEYS, required=False)),
@@ -122,7 +127,11 @@ def _toml(text: str, source: str) -> dict:
         raise ScenarioError(f"{source}: {msg}") from err
 
 
-def _units(t: Table) -> UnitsSpec:
+def _d_0_m(ctl: Table) -> float:
+    return ctl.number("d_0_m", 10.0, ge=0)
+
+
+def _units(t: Table, d_0_m: float) -> UnitsSpec:
     return UnitsSpec(
         release=ReleasePattern(t.string("release", "line", choices=tuple(ReleasePattern))),
         release_center_m=t.pair("release_center_m", (-800.0, 0.0)),
@@ -131,6 +140,7 @@ def _units(t: Table) -> UnitsSpec:
         alt_m=t.number("alt_m", 260.0, gt=0),
         aircraft=t.string("aircraft", "minisgs"),
         airspeed_m_s=t.number("airspeed_m_s", 12.0, gt=0),
+        layer_m=t.number("layer_m", LAYER_PER_D0 * d_0_m, ge=0),
     )
 
 
@@ -142,7 +152,7 @@ def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
         ref_speed_max_m_s=t.number(
             "ref_speed_max_m_s", round(REF_SPEED_FRACTION * units.airspeed_m_s, 9), gt=0
         ),
-        d_0_m=t.number("d_0_m", 10.0, ge=0),
+        d_0_m=_d_0_m(t),
         d_c_m=t.number("d_c_m", math.inf, gt=0, allow_inf=True),
         peer_age_limit_s=t.number("peer_age_limit_s", 3.0, gt=0),
         own_stale_s=t.number("own_stale_s", 1.0, gt=0),

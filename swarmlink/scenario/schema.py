@@ -73,9 +73,10 @@ class UnitsSpec:
     release_center_m: tuple[float, float]  # east, north of the pattern's centre
     release_spacing_m: float
     release_heading_deg: float  # compass: 0 north, 90 east
-    alt_m: float  # release altitude above the origin's ground
+    alt_m: float  # release altitude above the origin's ground (of the lowest unit)
     aircraft: str  # JSBSim model name
     airspeed_m_s: float
+    layer_m: float = 0.0  # unit i is released i × layer_m above alt_m (altitude layers)
 
 
 @dataclass(frozen=True)
@@ -239,6 +240,15 @@ class Scenario:
         rows = -(-n // cols)
         row, col = np.divmod(k, cols)
         return centre + s * ((col - (cols - 1) / 2.0) * right + ((rows - 1) / 2.0 - row) * fwd)
+
+    def release_altitudes_m(self) -> np.ndarray:
+        """(N,) release altitude above the origin's ground: unit i at alt_m + i × layer_m.
+
+        Altitude layers keep gliders apart in the air (docs/theory.md §17): gliders of one type at
+        one airspeed sink alike (all 12 of the default run stay within 5 m of each other's descent
+        the whole flight), so two units released ``layer_m`` apart stay about that far apart
+        vertically, wherever their orbits cross, until the lower one lands."""
+        return self.units.alt_m + self.units.layer_m * np.arange(self.n_units)
 
     def release_headings_deg(self) -> np.ndarray:
         """(N,) compass heading at release: line/grid the pattern's heading; ring towards the centre."""

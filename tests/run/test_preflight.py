@@ -76,7 +76,9 @@ def _warnings(text: str, tmp_path: Path, capsys) -> list[str]:
 
 
 def test_a_release_out_of_glide_range_is_a_warning_in_check_run_and_outcome(tmp_path, capsys):
-    low = _in_units(DEFAULT, "alt_m", "0.5").replace("freeze_alt_m = 15.0", "freeze_alt_m = 0.2")
+    low = _in_units(_in_units(DEFAULT, "alt_m", "0.5"), "layer_m", "0").replace(
+        "freeze_alt_m = 15.0", "freeze_alt_m = 0.2"
+    )  # one layer: every unit as low
     (w,) = _warnings(low, tmp_path, capsys)
     assert "units.alt_m = 0.5" in w and "glides about 6 m" in w and "land short" in w
     out = tmp_path / "run"

@@ -38,7 +38,10 @@ def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
     assert m["units_deployed"] == scn.n_units == 12 and m["units_lost"] == 0
     assert m["inside_fraction"] == 1.0
     assert m["min_separation_m"] >= scn.controller.d_0_m
-    assert m["stage_switch_alt_m"] is not None and 0 < m["stage_switch_alt_m"] < scn.units.alt_m
+    # altitude layers keep the gliders d_0 apart in the air too (docs/theory.md §17)
+    assert m["min_air_separation_m"] >= scn.controller.d_0_m and result["problems"] == []
+    top = scn.release_altitudes_m().max()
+    assert m["stage_switch_alt_m"] is not None and 0 < m["stage_switch_alt_m"] < top
     assert 0 < m["packet_delivery_ratio"] <= 1 and m["radio_energy_mJ"] > 0
     saved = json.loads((out / "outcome.json").read_text())
     assert saved["metrics"] == m and saved["scenario"]["name"] == "default"

@@ -433,3 +433,15 @@ def test_ring_release_faces_the_centre(tmp_path):
     h = np.radians(scn.release_headings_deg())
     towards = -z / np.abs(z)
     assert np.allclose(np.sin(h) + 1j * np.cos(h), towards)
+
+
+def test_units_are_released_in_altitude_layers_of_one_and_a_half_d0_unless_told(tmp_path):
+    """docs/theory.md §17: the k-th unit k × layer_m above alt_m; 1.5 d_0 when left out."""
+    default = scenario.default()
+    np.testing.assert_allclose(default.release_altitudes_m(), 260.0 + 15.0 * np.arange(12))
+    text = BASE + AREA + "[controller]\nd_0_m = 20\n"
+    assert _loads(text, tmp_path).units.layer_m == 30.0
+    flat = _loads(text.replace("[controller]", "[units]\nlayer_m = 0\n[controller]"), tmp_path)
+    assert set(flat.release_altitudes_m()) == {flat.units.alt_m}
+    with pytest.raises(ScenarioError, match="layer_m"):
+        _loads(text.replace("[controller]", "[units]\nlayer_m = -1\n[controller]"), tmp_path)
