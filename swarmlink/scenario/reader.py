@@ -56,11 +56,10 @@ _MAVLINK_KEYS = ("signing_key",)
 
 #: a controller faster than the SITL autopilot's 50 Hz control loop sends setpoints nobody reads
 MAX_RATE_HZ = 50.0
-
-
 #: units.layer_m when left out, per metre of d_0: 1.5 d_0 covers d_0 plus the 5 m by which the
 #: default run's gliders strayed from one descent profile (docs/theory.md §17)
 LAYER_PER_D0 = 1.5
+
 
 def load(path: str | Path) -> Scenario:
     """Read and validate a scenario file; relative shape paths are relative to its folder."""
