@@ -6,7 +6,9 @@ Pure numpy, vectorised over links, no I/O and no clock (the caller advances time
 * gain G_ij in dB = R_0 − 10η log10(d/d_0) + S_ij + F_ij(t) + g_tx,i + g_rx,j (5.2.1–5.2.2), with
   shadowing S static per link and reciprocal (S_ij = S_ji, §5.2.3), F a reciprocal AR(1) fading term;
 * RSS R_ij = P_i G_ij + η (5.1.2), measured with N(0, σ_ν²) dB error (5.1.14);
-* CDMA CIR γ_ij = P_i G_ij / (Σ_{k≠i,j} P_k G_kj + η) (5.1.1), every active node transmitting;
+* CDMA CIR γ_ij = P_i G_ij / (Σ_{k≠i,j} P_k G_kj + η) (5.1.1), every active node transmitting
+  (:meth:`Medium.evaluate`), or the same ratio over the transmissions that overlap one packet in
+  time (:meth:`Medium.evaluate_packet`, for the airtime model of :mod:`swarmlink.laws.mac`);
 * delivered when RSS ≥ sensitivity and CIR ≥ γ_t, optionally thinned by the IEEE 802.15.4
   O-QPSK packet-reception curve of the SNR.
 """
@@ -70,6 +72,17 @@ class Evaluation:
     delivered: np.ndarray  # bool
 
 
+@dataclass(frozen=True)
+class PacketEvaluation:
+    """One packet at every receiver j (index = receiver; the sender's own entry NaN / False)."""
+
+    rss_dbm: np.ndarray
+    measured_dbm: np.ndarray
+    cir_db: np.ndarray  # the SINR against the overlapping transmissions and the noise floor
+    snr_db: np.ndarray
+    delivered: np.ndarray
+
+
 def prr_oqpsk(snr_db: npt.ArrayLike, packet_bytes: int) -> np.ndarray:
     """Packet reception ratio of IEEE 802.15.4 2.4 GHz O-QPSK (802.15.4-2006 Annex E, E.4.1.8).
 
@@ -119,26 +132,75 @@ class Medium:
         if p.fading_db > 0:
             self.fading_db = fading_step_db(self.fading_db, dt_s, p.coherence_s, p.fading_db, self.rng)
 
-    def gains_db(self, positions_m: npt.ArrayLike) -> np.ndarray:
-        """G_ij in dB for a 0 dBm transmitter; distances below d_0 count as d_0."""
+    def gains_db(self, positions_m: npt.ArrayLike, rows: npt.ArrayLike | None = None) -> np.ndarray:
+        """G_ij in dB for a 0 dBm transmitter; distances below d_0 count as d_0. ``rows``: only
+        those transmitters' rows (an airtime model needs a few rows per packet, not N²)."""
         pos = np.asarray(positions_m, dtype=float)
         if pos.ndim != 2 or pos.shape[0] != self.n or pos.shape[1] not in (2, 3):
             raise ParameterError(f"positions_m: expected shape ({self.n}, 2|3), got {pos.shape}")
         if not np.all(np.isfinite(pos)):
             raise ParameterError("positions_m: every coordinate must be finite")
+        idx = slice(None) if rows is None else np.asarray(rows, dtype=int).ravel()
         p = self.params
-        d2 = np.zeros((self.n, self.n))
+        d2 = np.zeros((self.n, self.n) if rows is None else (len(pos[idx]), self.n))
         for k in range(pos.shape[1]):
-            diff = pos[:, None, k] - pos[None, :, k]
+            diff = pos[idx, None, k] - pos[None, :, k]
             d2 += diff * diff
         np.maximum(d2, p.d0_m**2, out=d2)
         g = np.log10(d2 / p.d0_m**2)  # 10η log10(d/d_0) = 5η log10(d²/d_0²)
         g *= -5.0 * p.exponent
         g += p.r0_dbm
-        g += self.shadowing_db
+        g += self.shadowing_db[idx]
         if p.fading_db > 0:
-            g += self.fading_db
-        return g + self.tx_gain_db[:, None] + self.rx_gain_db
+            g += self.fading_db[idx]
+        return g + self.tx_gain_db[idx, None] + self.rx_gain_db
+
+    def sensed_dbm(self, positions_m: npt.ArrayLike, node: int, on_air: npt.ArrayLike,
+                   tx_dbm: npt.ArrayLike) -> float:
+        """What ``node``'s radio reads (RSS with the noise floor) while ``on_air`` transmit at
+        ``tx_dbm``: the energy a CCA compares with its threshold."""
+        g = self.gains_db(positions_m, on_air)[:, node]
+        s_mw = np.sum(10.0 ** ((np.asarray(tx_dbm, float) + g) / 10.0))
+        return float(10.0 * np.log10(s_mw + 10.0 ** (self.params.noise_floor_dbm / 10.0)))
+
+    def evaluate_packet(
+        self,
+        positions_m: npt.ArrayLike,
+        sender: int,
+        tx_dbm: float,
+        overlapping: npt.ArrayLike = (),
+        overlapping_dbm: npt.ArrayLike = (),
+    ) -> PacketEvaluation:
+        """One packet of ``sender`` at every receiver, with the transmissions that overlapped it
+        in time (``overlapping`` nodes at ``overlapping_dbm``) as the interference. A receiver
+        that was itself transmitting hears nothing (half duplex). The airtime model's
+        counterpart of :meth:`evaluate`."""
+        p = self.params
+        others = np.asarray(overlapping, dtype=int).ravel()
+        rows = self.gains_db(positions_m, np.r_[sender, others])
+        s_mw = 10.0 ** ((tx_dbm + rows[0]) / 10.0)
+        s_mw[sender] = 0.0
+        interference = np.zeros(self.n)
+        if others.size:
+            i_mw = 10.0 ** ((np.asarray(overlapping_dbm, float)[:, None] + rows[1:]) / 10.0)
+            i_mw[np.arange(others.size), others] = 0.0  # a radio's own signal is not its interference
+            interference = i_mw.sum(axis=0)
+        eta_mw = 10.0 ** (p.noise_floor_dbm / 10.0)
+        with np.errstate(divide="ignore"):
+            rss = 10.0 * np.log10(s_mw + eta_mw)
+            cir = 10.0 * np.log10(s_mw / (interference + eta_mw))
+            snr = 10.0 * np.log10(s_mw / eta_mw)
+        measured = rss.copy()
+        if p.measurement_db > 0:
+            measured = rss + self.rng.normal(0.0, p.measurement_db, size=rss.shape)
+        delivered = (rss >= p.sensitivity_dbm) & (cir >= 10.0 * math.log10(p.gamma_t))
+        if p.prr_curve:
+            delivered &= self.rng.random(self.n) < prr_oqpsk(snr, p.packet_bytes)
+        delivered[sender] = False
+        delivered[others] = False  # half duplex: a radio on air hears nothing else
+        for row in (rss, measured, cir, snr):
+            row[sender] = np.nan
+        return PacketEvaluation(rss, measured, cir, snr, delivered)
 
     @property
     def draws(self) -> bool:

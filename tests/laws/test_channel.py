@@ -101,3 +101,27 @@ def test_thousand_nodes_vectorised() -> None:
     m = _medium(1000)
     ev = m.evaluate(np.random.default_rng(0).uniform(0, 100, (1000, 2)), np.full(1000, -10.0))
     assert ev.delivered.shape == (1000, 1000) and ev.cir_db.shape == (1000, 1000)
+
+
+def test_one_packet_against_every_other_radio_is_the_cdma_evaluation() -> None:
+    """evaluate_packet with all the others overlapping is 5.1.1's row of evaluate()."""
+    m = _medium(5)
+    pos = np.random.default_rng(1).uniform(0, 30, (5, 3))
+    tx = np.array([0.0, -5.0, -10.0, -3.0, -1.0])
+    full = m.evaluate(pos, tx)
+    one = m.evaluate_packet(pos, 1, tx[1], [0, 2, 3, 4], tx[[0, 2, 3, 4]])
+    for a, b in ((one.rss_dbm, full.rss_dbm[1]), (one.cir_db, full.cir_db[1])):
+        assert np.allclose(a, b, equal_nan=True)
+    assert not one.delivered.any()  # half duplex: every other radio was on air itself
+    alone = m.evaluate_packet(pos, 1, tx[1])
+    assert np.allclose(alone.cir_db, alone.snr_db, equal_nan=True)  # nothing overlapped: CIR = SNR
+    expect = (alone.rss_dbm >= m.params.sensitivity_dbm) & (alone.cir_db >= 10 * np.log10(m.params.gamma_t))
+    assert np.array_equal(alone.delivered, expect) and 0 < expect.sum() < 4  # node 3 is out of range
+    assert m.sensed_dbm(pos, 0, [], []) == pytest.approx(m.params.noise_floor_dbm)
+    assert m.sensed_dbm(pos, 0, [1], [tx[1]]) == pytest.approx(alone.rss_dbm[0])
+
+
+def test_gain_rows_are_the_rows_of_the_full_matrix() -> None:
+    m = _medium(6)
+    pos = np.random.default_rng(2).uniform(0, 100, (6, 2))
+    assert np.allclose(m.gains_db(pos, [4, 1]), m.gains_db(pos)[[4, 1]])
