@@ -34,7 +34,7 @@ FRAME_BITS_STUFFED = 160
 
 def frames(count: int) -> list[can.Message]:
     return [encode("RADIO_TX", 1 + k % 100, seq=k % 256, pa_level=31, law="fixed", dest=0,
-                   tx_dbm=0.0) for k in range(count)]
+                   tx_dbm=0.0, psdu_bytes=34) for k in range(count)]
 
 
 def rate(tx: can.BusABC, rx: can.BusABC, msgs: list[can.Message], timeout_s: float) -> float:

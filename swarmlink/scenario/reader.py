@@ -14,6 +14,7 @@ from pathlib import Path
 
 from swarmlink.errors import ScenarioError
 from swarmlink.laws.geo import LocalFrame
+from swarmlink.laws.mac import MACS
 from swarmlink.scenario.schema import (
     DEFAULT_SOURCE,
     REF_SPEED_FRACTION,
@@ -49,7 +50,7 @@ _CONTROLLER_KEYS = (
     "output", "rate_hz", "mass_kg", "ref_speed_max_m_s", "d_0_m", "d_c_m", "peer_age_limit_s",
     "own_stale_s", "failsafe_s", "freeze_alt_m", "switch_quorum", "guard_m",
 )  # fmt: skip
-_RADIO_KEYS = ("law", "R_t_dbm", "packet_loss", "range_m", "medium")
+_RADIO_KEYS = ("law", "mac", "R_t_dbm", "packet_loss", "range_m", "medium")
 _OUTPUTS_KEYS = ("tracks", "tlog", "can_log", "plot")
 _MAVLINK_KEYS = ("signing_key",)
 
@@ -165,10 +166,11 @@ def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
 def _radio(t: Table) -> RadioSpec:
     return RadioSpec(
         law=t.string("law", "all_to_all"),
-        R_t_dbm=t.number("R_t_dbm", -70.0),
+        R_t_dbm=t.number("R_t_dbm", -60.0),
         packet_loss=t.number("packet_loss", 0.0, ge=0, lt=1),
         range_m=t.number("range_m", math.inf, gt=0, allow_inf=True),
         medium=t.number_table("medium"),
+        mac=t.string("mac", "csma", choices=MACS),
     )
 
 

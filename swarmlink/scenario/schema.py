@@ -100,6 +100,9 @@ class ControllerSpec:
 #: over 32 chips, 9 dB processing gain, so 0.01 on air is about the thesis' γ_t = 0.1 after it).
 SWARM_R0_DBM = -5.0
 SWARM_GAMMA_T = 0.01
+#: γ_t under mac = "csma", where only overlapping packets interfere: 0 dB SINR, where the
+#: 802.15.4 O-QPSK reception curve (which includes the despreading) passes 89 % for a 72-byte beacon
+SWARM_GAMMA_T_CSMA = 1.0
 MESH_LAWS = ("all_to_all", "fixed")  # the swarm network is a mesh of peers (§5.1)
 
 
@@ -110,10 +113,12 @@ class RadioSpec:
     packet_loss: float
     range_m: float
     medium: dict[str, float]  # ChannelParams overrides, checked on load
+    mac: str = "csma"  # one of laws.mac.MACS: airtime with CSMA-CA, or the thesis' CDMA
 
     def channel_params(self) -> ChannelParams:
         """The swarm channel with ``medium``'s overrides (validated by :func:`cross_check`)."""
-        base = ChannelParams(r0_dbm=SWARM_R0_DBM, gamma_t=SWARM_GAMMA_T)
+        gamma_t = SWARM_GAMMA_T_CSMA if self.mac == "csma" else SWARM_GAMMA_T
+        base = ChannelParams(r0_dbm=SWARM_R0_DBM, gamma_t=gamma_t)
         return replace(base, **self.medium)  # type: ignore[arg-type]
 
 

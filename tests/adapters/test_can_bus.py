@@ -30,7 +30,7 @@ def test_parse_spec() -> None:
 def test_virtual_bus_carries_dbc_frames_to_the_others_only() -> None:
     a, b = open_bus("virtual:test_factory"), open_bus("virtual:test_factory")
     try:
-        a.send(encode("RADIO_TX", 3, seq=9, pa_level=11, law="direct", dest=6, tx_dbm=-10.0))
+        a.send(encode("RADIO_TX", 3, seq=9, pa_level=11, law="direct", dest=6, tx_dbm=-10.0, psdu_bytes=34))
         got = b.recv(timeout=2.0)
         assert got is not None and decode(got)["tx_dbm"] == -10.0
         assert a.recv(timeout=0.05) is None  # no echo of one's own frames, as on a wire
@@ -43,7 +43,7 @@ def test_record_from_a_bus(tmp_path: Path) -> None:
     a, b = open_bus("virtual:test_record"), open_bus("virtual:test_record")
     try:
         for k in range(30):
-            a.send(encode("RADIO_TX", 2, seq=k, pa_level=31, law="fixed", dest=0, tx_dbm=0.0))
+            a.send(encode("RADIO_TX", 2, seq=k, pa_level=31, law="fixed", dest=0, tx_dbm=0.0, psdu_bytes=34))
         n = record(b, tmp_path / "r.asc", duration_s=30.0, max_frames=30)
     finally:
         a.shutdown()

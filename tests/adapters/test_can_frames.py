@@ -23,10 +23,11 @@ from swarmlink.laws.power import LAWS
 
 # (frame, source node, signals, 29-bit ID, payload hex). RADIO_TX was derived by hand:
 # seq=1 -> byte0 01; pa_level 31 in bits 8-12 and law 6 (direct) in bits 13-16 -> byte1 0xDF;
-# dest 6 in bits 17-23 -> byte2 0x0C; tx_dbm -5.00 = raw -500 = 0xFE0C little-endian -> 0C FE.
+# dest 6 in bits 17-23 -> byte2 0x0C; tx_dbm -5.00 = raw -500 = 0xFE0C little-endian -> 0C FE;
+# psdu_bytes 66 in bits 40-46 -> byte5 0x42.
 GOLDEN = [
-    ("RADIO_TX", 5, dict(seq=1, pa_level=31, law="direct", dest=6, tx_dbm=-5.0),
-     0x08010005, "01df0c0cfe000000"),
+    ("RADIO_TX", 5, dict(seq=1, pa_level=31, law="direct", dest=6, tx_dbm=-5.0, psdu_bytes=66),
+     0x08010005, "01df0c0cfe420000"),
     ("RADIO_ACK", 6, dict(dest=3, seq=200, rssi_dbm=-70.0, tx_dbm=0.0, lqi=107),
      0x08010106, "03c8a8e400006b00"),
     ("RADIO_RSSI", MEDIUM_NODE_ID,
@@ -41,8 +42,13 @@ GOLDEN = [
      dict(target=0, law="centralised_sigmoid", role="client", server=6, pa_level=31,
           r_t_dbm=-70.0, period_ms=50),
      0x0401057E, "80c1f051c9650000"),
-    ("RADIO_POSITION", 5, dict(x_m=-1.5, y_m=1234.56, z_m=-12.3),
-     0x0C010605, "6affff40e20185ff"),
+    # z_m is unsigned with offset -1000 m and 0.2 m steps (to 12 107 m): -12.4 -> raw 4938 = 0x134A
+    ("RADIO_POSITION", 5, dict(x_m=-1.5, y_m=1234.56, z_m=-12.4),
+     0x0C010605, "6affff40e2014a13"),
+    # seq 7; peer 3 in bits 8-14; peer_seq 200 in bits 15-22; lqi 107 in bits 23-30;
+    # rssi_dbm -71.00 = raw -7100 = 0xE444 in bits 32-47
+    ("RADIO_LINK", 5, dict(seq=7, peer=3, peer_seq=200, lqi=107, rssi_dbm=-71.0),
+     0x08010705, "0703e43544e40000"),
 ]
 
 
@@ -81,9 +87,9 @@ def test_node_id_rides_in_the_low_bits() -> None:
 
 def test_encode_rejects_out_of_range() -> None:
     with pytest.raises(ParameterError, match="RADIO_TX"):
-        encode("RADIO_TX", 1, seq=1, pa_level=31, law="direct", dest=6, tx_dbm=40.0)
+        encode("RADIO_TX", 1, seq=1, pa_level=31, law="direct", dest=6, tx_dbm=40.0, psdu_bytes=34)
     with pytest.raises(ParameterError, match="RADIO_TX"):
-        encode("RADIO_TX", 1, seq=1, pa_level=31, law="warp", dest=6, tx_dbm=0.0)
+        encode("RADIO_TX", 1, seq=1, pa_level=31, law="warp", dest=6, tx_dbm=0.0, psdu_bytes=34)
 
 
 TX_ID = 0x08010005
@@ -96,9 +102,9 @@ BAD = [
     ("short DLC", can.Message(arbitration_id=TX_ID, is_extended_id=True, data=bytes(5)), "DLC 5"),
     ("empty", can.Message(arbitration_id=TX_ID, is_extended_id=True, data=b""), "DLC 0"),
     ("tx_dbm 327.67", can.Message(arbitration_id=TX_ID, is_extended_id=True,
-                                  data=bytes.fromhex("01df0cff7f000000")), "tx_dbm=327.67"),
+                                  data=bytes.fromhex("01df0cff7f220000")), "tx_dbm=327.67"),
     ("law 15", can.Message(arbitration_id=TX_ID, is_extended_id=True,
-                           data=bytes.fromhex("01ff0d0cfe000000")), "law=15"),
+                           data=bytes.fromhex("01ff0d0cfe220000")), "law=15"),
     ("node 0", can.Message(arbitration_id=0x08010000, is_extended_id=True, data=bytes(8)),
      "node ID 0"),
     ("remote frame", can.Message(arbitration_id=TX_ID, is_extended_id=True, is_remote_frame=True),
@@ -139,3 +145,15 @@ def test_clamp_and_wrap_follow_the_dbc_ranges() -> None:
     # what they return always encodes
     encode("RADIO_POSITION", 3, x_m=clamp("RADIO_POSITION", "x_m", 1e7),
            y_m=clamp("RADIO_POSITION", "y_m", -1e7), z_m=clamp("RADIO_POSITION", "z_m", 5000.0))
+
+
+@pytest.mark.parametrize("alt_m", [4500.0, 10_000.0, 12_107.0, -1000.0])
+def test_radio_position_carries_the_thesis_release_altitudes(alt_m: float) -> None:
+    """§4.5.1 releases from 4500 m; the frame carries at least 10 km, in 0.2 m steps."""
+    f = decode(encode("RADIO_POSITION", 3, x_m=0.0, y_m=0.0, z_m=alt_m))
+    assert f["z_m"] == pytest.approx(alt_m, abs=0.1)
+
+
+def test_dbc_version_names_the_frame_layout() -> None:
+    """Version 2: RADIO_TX carries psdu_bytes, RADIO_LINK exists, RADIO_POSITION's z reaches 12 km."""
+    assert database().version == "swarmlink radio 2"

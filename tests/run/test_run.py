@@ -72,7 +72,8 @@ def test_can_log_decodes_with_cantools(default_run):
     for msg in can.LogReader(str(out / "can.blf")):
         f = decode(msg)  # cantools with the shipped DBC (frame-id mask drops the node id)
         names[f.name] = names.get(f.name, 0) + 1
-    assert {"RADIO_TX", "RADIO_RSSI", "RADIO_ACK", "RADIO_POSITION", "RADIO_STATUS"} <= set(names)
+    assert {"RADIO_TX", "RADIO_RSSI", "RADIO_LINK", "RADIO_POSITION", "RADIO_STATUS"} <= set(names)
+    assert "RADIO_ACK" not in names  # the mesh carries its feedback in the beacons
 
 
 def test_tracks_csv_has_the_documented_columns(default_run):

@@ -30,7 +30,8 @@ TOOL_NODE_ID = 126  # an orchestrator or a tool sending RADIO_CONFIG
 MEDIUM_NODE_ID = 127  # the RF medium, source of every RADIO_RSSI
 BROADCAST = 0  # dest / target 0 means every node
 #: The signal naming the one node a frame is for (BROADCAST: every node); other frames are for all
-ADDRESSEE = {"RADIO_TX": "dest", "RADIO_ACK": "dest", "RADIO_RSSI": "receiver", "RADIO_CONFIG": "target"}
+ADDRESSEE = {"RADIO_TX": "dest", "RADIO_ACK": "dest", "RADIO_RSSI": "receiver", "RADIO_CONFIG": "target",
+             "RADIO_LINK": "peer"}
 
 
 def dbc_path() -> str:

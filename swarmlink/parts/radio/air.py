@@ -1,15 +1,21 @@
 """The RF medium as a bus participant (source node 127): packets in, RSSI reports out (sans-I/O).
 
-It keeps each radio's latest transmit power (every radio transmits continuously, as the thesis'
-CDMA model has it), turns each RADIO_TX and RADIO_ACK into RADIO_RSSI reports at the receivers
-from one :meth:`Medium.evaluate`, and takes positions from its ``motion`` function of time or from
-RADIO_POSITION frames.
+It turns each RADIO_TX and RADIO_ACK into RADIO_RSSI reports at the receivers, and takes
+positions from its ``motion`` function of time or from RADIO_POSITION frames. Two MACs
+(docs/theory.md §20):
+
+* ``cdma``, the thesis' model: every radio transmits continuously at its latest power, and a
+  packet is judged at once by one :meth:`Medium.evaluate` (chapter 5's reproductions);
+* ``csma``: a packet goes on air for its airtime after IEEE 802.15.4 unslotted CSMA-CA
+  (:class:`~swarmlink.laws.mac.Csma`), and is judged against the transmissions that overlapped it
+  (:meth:`Medium.evaluate_packet`) once it has ended, at the next frame or tick after that.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import can
 import numpy as np
@@ -18,15 +24,34 @@ from swarmlink.adapters.can import BROADCAST, MEDIUM_NODE_ID, Frame, clamp, deco
 from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.laws import cc2420
 from swarmlink.laws.channel import Evaluation, Medium
+from swarmlink.laws.mac import MACS, Csma, Transmission
 
 log = logging.getLogger(__name__)
 
 
 Motion = Callable[[float], np.ndarray]  # now_s -> positions (N, 2|3) in metres
+ACK_PSDU_BYTES = cc2420.PACKET_BYTES - 6  # a RADIO_ACK is a data frame of our usual length
+
+
+@dataclass(frozen=True)
+class _Packet:
+    """What the MAC carries for the medium: who sent which packet to whom, at what power."""
+
+    sender: int
+    node_id: int
+    seq: int
+    kind: str  # "data" | "ack"
+    receivers: tuple[int, ...]
+    tx_dbm: float
 
 
 class Air:
-    """The channel between radios ``node_ids`` (row i of positions is node_ids[i])."""
+    """The channel between radios ``node_ids`` (row i of positions is node_ids[i]).
+
+    ``handoff_jitter_s`` (csma): a packet queued during a tick is handed to the MAC at a seeded
+    uniform instant of the next ``handoff_jitter_s``, as the radios' own timers would, instead of
+    every radio of a tick at one instant (the radio host ticks every 50 ms; a mote's timer does not).
+    """
 
     def __init__(
         self,
@@ -34,25 +59,45 @@ class Air:
         positions_m: np.ndarray,
         medium: Medium,
         motion: Motion | None = None,
+        mac: str = "cdma",
+        handoff_jitter_s: float = 0.0,
     ) -> None:
         if len(set(node_ids)) != len(node_ids) or medium.n != len(node_ids):
             raise ParameterError(f"air: {len(node_ids)} distinct node ids for {medium.n} radios")
+        if mac not in MACS:
+            raise ParameterError(f"air mac={mac!r}: expected one of {', '.join(MACS)}")
+        if not handoff_jitter_s >= 0:
+            raise ParameterError(f"air handoff_jitter_s={handoff_jitter_s!r}: expected ≥ 0")
         self.node_ids = list(node_ids)
         self.index = {nid: i for i, nid in enumerate(node_ids)}
         self.positions_m = np.array(positions_m, dtype=float)
         medium.gains_db(self.positions_m)  # validates the shape now, not at the first packet
         self.medium = medium
         self.motion = motion
+        self.mac = mac
+        self.handoff_jitter_s = handoff_jitter_s
+        self.csma = Csma(medium.n, medium.rng) if mac == "csma" else None
         self.tx_dbm = np.full(len(node_ids), np.nan)  # NaN: not heard yet
         self.bad_frame_count = 0
+        self.packets = 0  # packets put on air (csma: that got channel access)
         self._last_s: float | None = None
-        # the channel at this instant, kept until time, a position or a power moves, so a packet's
-        # N−1 ACKs cost one evaluation, not N−1. Not when the medium draws per evaluation: a peer's
-        # ACK and its own packet read the same link, and would share one noise/delivery draw
+        self._t0_s: float | None = None
+        self._judge: list[Transmission] = []  # csma: on air or ended, not judged yet
+        self._recent: list[Transmission] = []  # csma: what may still overlap a packet to judge
+        # cdma: the channel at this instant, kept until time, a position or a power moves, so a
+        # packet's N−1 ACKs cost one evaluation, not N−1. Not when the medium draws per
+        # evaluation: a peer's ACK and its own packet read the same link, and would share a draw
         self._ev: Evaluation | None = None
 
     def __repr__(self) -> str:
-        return f"Air(nodes={self.node_ids})"
+        return f"Air(nodes={self.node_ids}, mac={self.mac})"
+
+    def channel_load(self, now_s: float) -> float:
+        """Airtime per second since the first frame: the share of time the channel was busy
+        (csma; cdma radios are on air all the time by assumption, so it reads NaN there)."""
+        if self.csma is None or self._t0_s is None or now_s <= self._t0_s:
+            return float("nan")
+        return self.csma.airtime_total_s / (now_s - self._t0_s)
 
     def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]:
         """Feed one bus frame; returns RADIO_RSSI reports. Never raises on bad input."""
@@ -66,49 +111,105 @@ class Air:
             return self._on_position(f)
         if f.name not in ("RADIO_TX", "RADIO_ACK"):
             return []
+        packet = self._packet(f)
+        if packet is None:
+            return []
+        if self._t0_s is None:
+            self._t0_s = now_s
+        i = packet.sender
+        if packet.tx_dbm != self.tx_dbm[i]:  # NaN (not heard yet) never equals
+            self.tx_dbm[i] = packet.tx_dbm
+            self._ev = None
+        if self.csma is None:
+            return self._cdma(packet, now_s)
+        out = self.tick(now_s)
+        psdu = int(f["psdu_bytes"]) if f.name == "RADIO_TX" else ACK_PSDU_BYTES
+        jitter = self.medium.rng.uniform(0.0, self.handoff_jitter_s) if self.handoff_jitter_s else 0.0
+        self.csma.offer(i, now_s + jitter, psdu, packet)
+        return out
+
+    def _packet(self, f: Frame) -> _Packet | None:
         i = self.index.get(f.node_id)
         if i is None:
             self.bad_frame_count += 1
             log.debug("medium: %s from node %d, which is not on this channel", f.name, f.node_id)
-            return []
+            return None
         dest = int(f["dest"])
         if f.name == "RADIO_ACK" and dest == BROADCAST:
             self.bad_frame_count += 1
-            return []
-        receivers = [j for j in range(len(self.node_ids)) if j != i]
+            return None
+        receivers = tuple(j for j in range(len(self.node_ids)) if j != i)
         if dest != BROADCAST:
             if dest not in self.index or self.index[dest] == i:
                 self.bad_frame_count += 1
-                return []
-            receivers = [self.index[dest]]
-        tx = float(f["tx_dbm"])
-        if tx != self.tx_dbm[i]:  # NaN (not heard yet) never equals
-            self.tx_dbm[i] = tx
-            self._ev = None
+                return None
+            receivers = (self.index[dest],)
+        kind = "data" if f.name == "RADIO_TX" else "ack"
+        return _Packet(i, f.node_id, int(f["seq"]), kind, receivers, float(f["tx_dbm"]))
+
+    def _cdma(self, packet: _Packet, now_s: float) -> list[can.Message]:
         self._advance(now_s)
         if self._ev is None or self.medium.draws:
             self._ev = self.medium.evaluate(self.positions_m, self.tx_dbm)
-        ev = self._ev
-        kind = "data" if f.name == "RADIO_TX" else "ack"
-        out = []
-        for j in receivers:
-            cir = clamp("RADIO_RSSI", "cir_db", ev.cir_db[i, j])
-            out.append(
-                encode(
-                    "RADIO_RSSI", MEDIUM_NODE_ID, now_s,
-                    receiver=self.node_ids[j], transmitter=f.node_id, seq=int(f["seq"]), kind=kind,
-                    delivered="delivered" if ev.delivered[i, j] else "lost",
-                    lqi=int(cc2420.lqi_from_sinr_db(cir)),
-                    rssi_dbm=round(clamp("RADIO_RSSI", "rssi_dbm", ev.measured_dbm[i, j]), 2),
-                    cir_db=round(cir, 2),
-                )
-            )
-        return out
+        ev, i = self._ev, packet.sender
+        self.packets += 1
+        return [
+            self._report(packet, j, ev.delivered[i, j], ev.measured_dbm[i, j], ev.cir_db[i, j], now_s)
+            for j in packet.receivers
+        ]
+
+    def _report(self, packet: _Packet, j: int, delivered: bool, rssi_dbm: float, cir_db: float,
+                now_s: float) -> can.Message:
+        cir = clamp("RADIO_RSSI", "cir_db", cir_db)
+        return encode(
+            "RADIO_RSSI", MEDIUM_NODE_ID, now_s,
+            receiver=self.node_ids[j], transmitter=packet.node_id, seq=packet.seq, kind=packet.kind,
+            delivered="delivered" if delivered else "lost",
+            lqi=int(cc2420.lqi_from_sinr_db(cir)),
+            rssi_dbm=round(clamp("RADIO_RSSI", "rssi_dbm", rssi_dbm), 2), cir_db=round(cir, 2),
+        )  # fmt: skip
 
     def tick(self, now_s: float) -> list[can.Message]:
-        """Advance the channel's time (fading, motion); the medium sends nothing on its own."""
+        """Advance the channel's time (fading, motion); csma: the MAC up to ``now_s``, and the
+        reports of every packet that ended before it."""
         self._advance(now_s)
-        return []
+        if self.csma is None:
+            return []
+        started, failed = self.csma.run_until(now_s, self._sensed)
+        self.packets += len(started)
+        self._judge.extend(started)
+        self._recent.extend(started)
+        out = []
+        for packet in failed:  # channel access failure: not on air, so nobody heard it
+            assert isinstance(packet, _Packet)
+            out.extend(self._report(packet, j, False, self.medium.params.noise_floor_dbm, -300.0,
+                                    now_s) for j in packet.receivers)
+        done = [t for t in self._judge if t.end_s < now_s]
+        if done:
+            self._judge = [t for t in self._judge if t.end_s >= now_s]
+            for t in done:
+                out.extend(self._verdicts(t, now_s))
+            oldest = min((t.start_s for t in self._judge), default=now_s)
+            self._recent = [t for t in self._recent if t.end_s > oldest]
+        return out
+
+    def _sensed(self, node: int, t_s: float, on_air: list[Transmission]) -> float:
+        if not on_air:
+            return self.medium.params.noise_floor_dbm
+        nodes = [t.node for t in on_air]
+        return self.medium.sensed_dbm(self.positions_m, node, nodes,
+                                      [t.key.tx_dbm for t in on_air])  # type: ignore[attr-defined]
+
+    def _verdicts(self, t: Transmission, now_s: float) -> list[can.Message]:
+        packet = t.key
+        assert isinstance(packet, _Packet)
+        overlap = [q for q in self._recent if q is not t and q.overlaps(t)]
+        ev = self.medium.evaluate_packet(
+            self.positions_m, packet.sender, packet.tx_dbm, [q.node for q in overlap],
+            [q.key.tx_dbm for q in overlap],  # type: ignore[attr-defined]
+        )
+        return [self._report(packet, j, ev.delivered[j], ev.measured_dbm[j], ev.cir_db[j], now_s)
+                for j in packet.receivers]
 
     def _advance(self, now_s: float) -> None:
         if self._last_s is not None and now_s > self._last_s:

@@ -1,12 +1,13 @@
 """A scenario's radios: every unit's MicaZ firmware and the RF medium between them.
 
-The swarm's radios are mesh peers (thesis §5.1): every unit broadcasts once per ``RADIO_PERIOD_S``,
-the medium reports who heard whom (RADIO_RSSI), and the hub relays positions over exactly those
-links. Fast mode polls :func:`swarm_router` in a :class:`~swarmlink.parts.radio.loop.RadioLoop` on
-an in-memory bus; a sitl-mode run serves the same loop in this process's ``main``, on the run's bus
-server at the scenario's speedup. The radio host writes the run's CAN log itself (every frame it
-reads and sends): a recorder on the far side of the bus server fell behind with 25 radios on two
-cores and kept 15 % of the frames.
+The swarm's radios are mesh peers (thesis §5.1): every unit broadcasts once per ``RADIO_PERIOD_S``
+at its own seeded phase, the medium (``radio.mac``: CSMA-CA airtime by default) reports who heard
+whom (RADIO_RSSI), and the hub relays positions over exactly those links. Fast mode polls
+:func:`swarm_router` in a :class:`~swarmlink.parts.radio.loop.RadioLoop` on an in-memory bus; a
+sitl-mode run serves the same loop in this process's ``main``, on the run's bus server at the
+scenario's speedup. The radio host writes the run's CAN log itself (every frame it reads and
+sends): a recorder on the far side of the bus server fell behind with 25 radios on two cores and
+kept 15 % of the frames.
 
     python -m swarmlink.parts.radio.host --scenario FILE|default --bus remote:127.0.0.1:PORT \\
         [--can-log can.blf] [--counters radio.json]
@@ -35,25 +36,33 @@ from swarmlink.scenario.args import add_scenario_args, scenario_from
 
 RADIO_PERIOD_S = 1.0  # one position-size broadcast per unit per second on the radio mesh
 TICK_S = 0.05  # sim seconds between the radios' ticks in the radio host
+PHASE_STREAM = 1  # the radios' boot phases draw from their own stream of the scenario's seed
 #: what the radio host reads off the bus: the agents' positions and any reconfiguration
 RECEIVES = ("RADIO_POSITION", "RADIO_CONFIG")
 
 
 def swarm_radios(scn: Scenario) -> list[RadioNode]:
-    """One mesh peer per unit, node id = unit + 1, running the scenario's ``radio.law``."""
+    """One mesh peer per unit, node id = unit + 1, running the scenario's ``radio.law``; each
+    starts at a seeded phase of the period, as motes that did not boot in step."""
+    phase = np.random.default_rng([scn.seed, PHASE_STREAM]).uniform(0.0, RADIO_PERIOD_S, scn.n_units)
     return [
         RadioNode(NodeConfig(node_id=k + 1, role=Role.PEER, law=scn.radio.law,
-                             r_t_dbm=scn.radio.R_t_dbm, period_s=RADIO_PERIOD_S))
+                             r_t_dbm=scn.radio.R_t_dbm, period_s=RADIO_PERIOD_S,
+                             phase_s=float(phase[k])))
         for k in range(scn.n_units)
     ]
 
 
 def swarm_air(scn: Scenario) -> Air:
-    """The medium between the units' radios, at their release positions until they report."""
+    """The medium between the units' radios, at their release positions until they report.
+    A packet queued in a tick is handed to the MAC within the tick's span: the radio host's own
+    tick, or fast mode's controller step when that is longer (it polls the radios once a step)."""
     z = scn.release_positions()
-    pos = np.c_[z.real, z.imag, np.full(z.size, scn.units.alt_m)]
+    pos = np.c_[z.real, z.imag, scn.release_altitudes_m()]
     medium = Medium(scn.n_units, scn.radio.channel_params(), rng=np.random.default_rng(scn.seed))
-    return Air(list(range(1, scn.n_units + 1)), pos, medium)
+    jitter = max(TICK_S, 1.0 / scn.controller.rate_hz)
+    return Air(list(range(1, scn.n_units + 1)), pos, medium, mac=scn.radio.mac,
+               handoff_jitter_s=jitter)
 
 
 def swarm_router(scn: Scenario) -> Router:

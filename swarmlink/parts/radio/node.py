@@ -2,7 +2,8 @@
 
 A node is a client of one server (§5.2: it runs a dBm law and quantises it to PA_LEVEL), the server
 (fixed power; it ACKs every data packet with the RSSI it measured, R_im, and its own PT_m), or a
-mesh peer (§5.1: broadcasts, ACKs every peer, runs the all-to-all law in mW).
+mesh peer (§5.1: broadcasts a beacon that carries part of its neighbour table, runs the all-to-all
+law in mW on what its peers' tables say of it).
 
 One exchange of §5.2, all as frames of the shipped DBC:
 
@@ -11,6 +12,13 @@ One exchange of §5.2, all as frames of the shipped DBC:
     server  RADIO_ACK(dest=client, seq, rssi_dbm=R_im, tx_dbm=PT_m)
     medium  RADIO_RSSI(receiver=client, kind=ack, seq)       R_mi, what the client reads of the ACK
     client  law step k → k+1 once the law's inputs for seq are in; next RADIO_TX at the next tick
+
+A mesh peer's beacon, and what it tells the others (docs/theory.md §22):
+
+    peer j  RADIO_TX(seq, dest=0, psdu_bytes)                 the beacon, with up to LINK_ENTRIES_MAX
+    peer j  RADIO_LINK(seq, peer=i, peer_seq, rssi_dbm) × k   entries of j's table, part of it
+    medium  RADIO_RSSI(receiver=i, transmitter=j, seq)        i heard beacon seq, or not
+    peer i  takes j's entry for i (j heard i's beacon peer_seq at rssi_dbm) only if it heard seq
 
 Frames that do not decode are counted in ``bad_frame_count`` and dropped; nothing raises out of
 :meth:`RadioNode.on_frame`.
@@ -38,7 +46,7 @@ from swarmlink.adapters.can import (
     wrap,
 )
 from swarmlink.errors import ParameterError, ProtocolError
-from swarmlink.laws import cc2420
+from swarmlink.laws import cc2420, mac
 from swarmlink.laws.power import LAWS, AllToAll, Observation, PowerLaw, make_law
 
 log = logging.getLogger(__name__)
@@ -54,6 +62,11 @@ class Role(StrEnum):
 DEFAULT_LAW = {Role.CLIENT: "centralised_linear", Role.SERVER: "fixed", Role.PEER: "all_to_all"}
 MESH_KAPPA = 0.5  # all-to-all gain a = −κ/Â_i from the first feedback round (our choice, see below)
 HISTORY_LEN = 10_000  # law steps kept for plots and tests
+DATA_PSDU_BYTES = cc2420.PACKET_BYTES - mac.PHY_HEADER_BYTES  # MAC 11 B + payload 21 B + FCS 2 B
+LINK_ENTRY_BYTES = 4  # a neighbour-table entry in a beacon: address 2 B, its seq 1 B, RSSI 1 B
+LINK_ENTRIES_MAX = 4  # entries per beacon; a larger table rotates (airtime: docs/theory.md §22)
+LINK_HOLD_S = 30.0  # a peer's report of us (or our reading of it) older than this is forgotten
+LINK_STALE_BEACONS = 3  # a report of a beacon this many of ours old: the peer no longer hears us
 
 
 @dataclass(frozen=True)
@@ -67,6 +80,7 @@ class NodeConfig:
     server_id: int = 0  # the server a client talks to (0: none yet)
     pa_level: int = cc2420.PA_LEVEL_MAX  # start (or fixed) power: P_max (Remark 5.1.4)
     period_s: float = 0.05  # one data packet per period
+    phase_s: float = 0.0  # the first packet this long after start (motes do not boot in step)
     status_period_s: float = 1.0  # RADIO_STATUS / RADIO_ERRORS cadence
     supply_v: float = cc2420.SUPPLY_V
 
@@ -96,6 +110,8 @@ class NodeConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"node {self.node_id} {name}={v!r}: expected > 0")
+        if not (math.isfinite(self.phase_s) and self.phase_s >= 0):
+            raise ParameterError(f"node {self.node_id} phase_s={self.phase_s!r}: expected ≥ 0")
         if not math.isfinite(self.r_t_dbm):
             raise ParameterError(f"node {self.node_id} r_t_dbm={self.r_t_dbm!r}: expected finite")
 
@@ -150,8 +166,16 @@ class RadioNode:
                 config.law, r_t=config.r_t_dbm, p_min=cc2420.TX_DBM_MIN, p_max=cc2420.TX_DBM_MAX
             )
         self._pending: dict[str, float] = {}
-        self._peer_mw: dict[int, float] = {}
         self._stepped = True
+        # mesh: our readings of the peers' beacons, to tell them (peer -> its seq, RSSI, LQI, when);
+        # what they told us, as the gain of our beacons at them (peer -> dB, when, how many of
+        # our beacons old the one it heard was when the report came, our seq then); their
+        # entries for us waiting for the medium's word on the beacon that carried them
+        self._heard: dict[int, tuple[int, float, int, float]] = {}
+        self._gain_db: dict[int, tuple[float, float, int, int]] = {}
+        self._link_pending: dict[int, tuple[int, int, float]] = {}
+        self._sent_dbm = np.full(256, np.nan)  # the power each of our seqs went out at
+        self._cursor = 0  # where the next beacon's table entries start
         self._sent: tuple[float, float] | None = None  # (t_s, tx_dbm) of the packet in flight
 
     # --- inputs -------------------------------------------------------------------------------
@@ -177,7 +201,7 @@ class RadioNode:
         if now_s >= self._next_tx_s:
             self._next_tx_s = max(self._next_tx_s + self.config.period_s, now_s)
             if self.config.role != Role.SERVER:
-                out.append(self._transmit(now_s))
+                out.extend(self._transmit(now_s))
         if now_s >= self._next_status_s:
             self._next_status_s = max(self._next_status_s + self.config.status_period_s, now_s)
             out.extend(self.status(now_s))
@@ -206,22 +230,26 @@ class RadioNode:
     def _account(self, now_s: float) -> None:
         if self._t0 is None:
             self._t0 = self._last_s = now_s
-            self._next_tx_s = self._next_status_s = now_s
+            self._next_tx_s = now_s + self.config.phase_s
+            self._next_status_s = now_s
         assert self._last_s is not None
         dt = max(0.0, now_s - self._last_s)
         self.meter.receive(max(0.0, dt - self._airtime_s))
         self._airtime_s = 0.0
         self._last_s = now_s
 
-    def _send_air(self) -> None:
-        self.meter.transmit(self.pa_level, cc2420.PACKET_AIRTIME_S)
-        self._airtime_s += cc2420.PACKET_AIRTIME_S
+    def _send_air(self, psdu_bytes: int = DATA_PSDU_BYTES) -> None:
+        airtime = mac.airtime_s(psdu_bytes)
+        self.meter.transmit(self.pa_level, airtime)
+        self._airtime_s += airtime
         self.tx_count += 1
 
-    def _transmit(self, now_s: float) -> can.Message:
+    def _transmit(self, now_s: float) -> list[can.Message]:
         cfg = self.config
+        entries: list[tuple[int, tuple[int, float, int, float]]] = []
         if cfg.role == Role.PEER:
-            self._mesh_step()
+            self._mesh_step(now_s)
+            entries = self._table_entries(now_s)
         elif self._sent is not None:  # close the last packet's exchange
             if not self._stepped:
                 self.drop_count += 1  # its exchange did not complete before this packet
@@ -231,15 +259,35 @@ class RadioNode:
             )
         self._sent = (now_s, self.tx_dbm)
         self.seq = (self.seq + 1) % 256
+        self._sent_dbm[self.seq] = self.tx_dbm
         self._pending = {}
-        self._peer_mw = {}
         self._stepped = False
-        self._send_air()
+        psdu = DATA_PSDU_BYTES + LINK_ENTRY_BYTES * len(entries)
+        self._send_air(psdu)
         dest = cfg.server_id if cfg.role == Role.CLIENT else BROADCAST
-        return encode(
+        out = [encode(
             "RADIO_TX", cfg.node_id, now_s, seq=self.seq, pa_level=self.pa_level, law=cfg.law,
-            dest=dest, tx_dbm=round(self.tx_dbm, 2),
-        )
+            dest=dest, tx_dbm=round(self.tx_dbm, 2), psdu_bytes=psdu,
+        )]  # fmt: skip
+        out += [
+            encode("RADIO_LINK", cfg.node_id, now_s, seq=self.seq, peer=peer, peer_seq=seq,
+                   lqi=lqi, rssi_dbm=rssi)
+            for peer, (seq, rssi, lqi, _) in entries
+        ]
+        return out
+
+    def _table_entries(self, now_s: float) -> list[tuple[int, tuple[int, float, int, float]]]:
+        """The next LINK_ENTRIES_MAX entries of our neighbour table, round robin over peers
+        heard within LINK_HOLD_S: every peer hears its entry every ⌈peers/LINK_ENTRIES_MAX⌉ beacons."""
+        for peer in [p for p, (_, _, _, t) in self._heard.items() if now_s - t > LINK_HOLD_S]:
+            del self._heard[peer]
+        peers = sorted(self._heard)
+        if len(peers) <= LINK_ENTRIES_MAX:
+            return [(p, self._heard[p]) for p in peers]
+        start = self._cursor % len(peers)
+        self._cursor = start + LINK_ENTRIES_MAX
+        chosen = (peers[start:] + peers[:start])[:LINK_ENTRIES_MAX]
+        return [(p, self._heard[p]) for p in chosen]
 
     def _handle(self, f: Frame, now_s: float) -> list[can.Message]:
         if addressee(f) not in (BROADCAST, self.config.node_id):
@@ -250,6 +298,9 @@ class RadioNode:
             return self._on_rssi(f, now_s)
         elif f.name == "RADIO_ACK":
             self._on_ack(f, now_s)
+        elif f.name == "RADIO_LINK" and self.config.role == Role.PEER:
+            # an entry of f.node_id's table about us; it is ours only if its beacon reaches us
+            self._link_pending[f.node_id] = (int(f["seq"]), int(f["peer_seq"]), float(f["rssi_dbm"]))
         return []
 
     def _apply_config(self, f: Frame) -> None:
@@ -266,12 +317,20 @@ class RadioNode:
 
     def _on_rssi(self, f: Frame, now_s: float) -> list[can.Message]:
         cfg = self.config
+        j, seq = int(f["transmitter"]), int(f["seq"])
+        entry = self._link_pending.pop(j, None) if f["kind"] == "data" else None
         if f["delivered"] != "delivered":
             self.drop_count += 1
             return []
         self.rx_count += 1
         rssi = self._register_dbm(float(f["rssi_dbm"]))
-        if f["kind"] == "data" and cfg.role in (Role.SERVER, Role.PEER):
+        if f["kind"] == "data" and cfg.role == Role.PEER:
+            self._heard[j] = (seq, rssi, int(f["lqi"]), now_s)
+            if entry is not None and entry[0] == seq and math.isfinite(self._sent_dbm[entry[1]]):
+                lag = (self.seq - entry[1]) % 256
+                self._gain_db[j] = (entry[2] - float(self._sent_dbm[entry[1]]), now_s, lag, self.seq)
+            return []
+        if f["kind"] == "data" and cfg.role == Role.SERVER:
             self._send_air()
             return [
                 encode(
@@ -295,8 +354,6 @@ class RadioNode:
             self._pending["rssi_at_server_dbm"] = float(f["rssi_dbm"])
             self._pending["server_tx_dbm"] = float(f["tx_dbm"])
             self._client_step(now_s)
-        elif cfg.role == Role.PEER:
-            self._peer_mw[f.node_id] = 10.0 ** (float(f["rssi_dbm"]) / 10.0)
 
     def _client_step(self, now_s: float) -> None:
         assert self.law is not None
@@ -307,15 +364,31 @@ class RadioNode:
         self._set_power(self.tx_cmd)
         self._stepped = True
 
-    def _mesh_step(self) -> None:
+    def _mesh_step(self, now_s: float) -> None:
         """All-to-all (5.1.9) in mW: e_i is the mean of what the peers reported hearing of us.
 
+        Each report is of one of our earlier beacons; taken as that beacon's gain G_ij and
+        applied to our power now, so a report a few beacons old still says what the peer would
+        hear now (the tables rotate: with many peers, a peer's word on us is seconds old). A
+        peer whose latest word is of a beacon LINK_STALE_BEACONS or more of ours old, or who has
+        said nothing for LINK_STALE_BEACONS of its table's rounds, has stopped hearing us: it
+        counts at the sensitivity, an upper bound of what it receives, so a radio that moved out
+        of its peers' range raises its power instead of holding it.
         The thesis' gain a must satisfy −2/A_i < a < 0; on a radio A_i (~1e-7) is unknown
         beforehand, so the node sets a = −κ/Â_i once, from its first round (Â_i = e_i/P_i).
         """
-        if not self._peer_mw or self.config.law == "fixed":
+        for peer in [p for p, (_, t, _, _) in self._gain_db.items() if now_s - t > LINK_HOLD_S]:
+            del self._gain_db[peer]
+        if not self._gain_db or self.config.law == "fixed":
             return
-        e = sum(self._peer_mw.values()) / len(self._peer_mw)
+        rounds = -(-max(1, len(self._heard)) // LINK_ENTRIES_MAX)  # beacons between its words on us
+        rss_dbm = [
+            g + self.tx_dbm
+            if lag < LINK_STALE_BEACONS and (self.seq - seq) % 256 <= LINK_STALE_BEACONS * rounds
+            else cc2420.SENSITIVITY_DBM
+            for g, _, lag, seq in self._gain_db.values()
+        ]
+        e = sum(10.0 ** (r / 10.0) for r in rss_dbm) / len(rss_dbm)
         p_mw = 10.0 ** (self.tx_cmd / 10.0)
         if self.law is None:
             a = -MESH_KAPPA * p_mw / e

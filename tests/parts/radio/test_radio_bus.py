@@ -51,7 +51,7 @@ def test_bus_server_carries_frames_between_processes(bus_spec: str) -> None:
     a, b = open_bus(bus_spec), open_bus(bus_spec)
     try:
         for k in range(100):
-            a.send(encode("RADIO_TX", 4, seq=k, pa_level=3, law="fixed", dest=0, tx_dbm=-25.0))
+            a.send(encode("RADIO_TX", 4, seq=k, pa_level=3, law="fixed", dest=0, tx_dbm=-25.0, psdu_bytes=34))
         got = []
         while len(got) < 100 and (m := b.recv(timeout=10.0)) is not None:
             got.append(decode(m)["seq"])
@@ -69,7 +69,8 @@ def test_receive_filters_are_applied_by_the_server(bus_spec: str) -> None:
     everything = open_bus(bus_spec)
     try:
         for k in range(20):
-            tx.send(encode("RADIO_TX", 4, seq=k, pa_level=3, law="fixed", dest=0, tx_dbm=-25.0))
+            tx.send(encode("RADIO_TX", 4, seq=k, pa_level=3, law="fixed", dest=0, tx_dbm=-25.0,
+                           psdu_bytes=34))
             tx.send(encode("RADIO_RSSI", 127, receiver=5, transmitter=4, seq=k, kind="data",
                            delivered="delivered", lqi=100, rssi_dbm=-60.0, cir_db=10.0))
         all_names = []
@@ -165,8 +166,8 @@ def test_mesh_of_five_peers_closes_the_all_to_all_loop_over_can(
             if m is None:
                 continue
             f = decode(m)
-            if f.name == "RADIO_ACK":  # peer f.node_id heard dest's packet seq at rssi_dbm
-                heard[int(f["dest"])].setdefault(int(f["seq"]), []).append(float(f["rssi_dbm"]))
+            if f.name == "RADIO_LINK":  # peer f.node_id heard peer's beacon peer_seq at rssi_dbm
+                heard[int(f["peer"])].setdefault(int(f["peer_seq"]), []).append(float(f["rssi_dbm"]))
             elif f.name == "RADIO_TX":
                 tx[f.node_id] = float(f["tx_dbm"])
     finally:
@@ -175,7 +176,7 @@ def test_mesh_of_five_peers_closes_the_all_to_all_loop_over_can(
         assert len(by_seq) >= rounds, f"node {node}: {len(by_seq)} rounds"
         # the last five complete rounds. On this grid the far links fall below γ_t = 0.1 (their
         # gains span ~10 dB, outside what Prop. 5.1.1 allows for R_t), so a far peer may not
-        # hear; e_i is what the node itself averages: the ACKs that came back
+        # hear; e_i is what the node itself averages: the peers' table entries about it
         seqs = sorted(by_seq)[-6:-1]
         assert all(len(by_seq[q]) >= 2 for q in seqs), {q: by_seq[q] for q in seqs}
         last = [r for q in seqs for r in by_seq[q]]

@@ -151,7 +151,8 @@ def test_router_hands_a_radio_only_frames_for_it_or_for_all() -> None:
                 rssi_dbm=-60.0, cir_db=9.0)
     router.receive(encode("RADIO_RSSI", 127, receiver=3, **rssi), 0.0)
     router.receive(encode("RADIO_ACK", 9, dest=4, seq=1, rssi_dbm=-60.0, tx_dbm=0.0, lqi=90), 0.0)
-    router.receive(encode("RADIO_TX", 9, seq=2, pa_level=31, law="fixed", dest=0, tx_dbm=0.0), 0.0)
+    router.receive(encode("RADIO_TX", 9, seq=2, pa_level=31, law="fixed", dest=0, tx_dbm=0.0,
+                          psdu_bytes=34), 0.0)
     router.receive(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"x"), 0.0)
     assert medium.seen == ["RADIO_RSSI", "RADIO_ACK", "RADIO_TX", "bad"]
     assert three.seen == ["RADIO_RSSI", "RADIO_TX", "bad"]  # its RSSI, the broadcast, the garbage
@@ -159,21 +160,18 @@ def test_router_hands_a_radio_only_frames_for_it_or_for_all() -> None:
 
 
 def test_a_noisy_medium_draws_each_report_afresh() -> None:
-    """With measurement noise, a peer's ACK to A and its own packet to A read the same link at the
-    same instant; they must not share one draw (the per-instant cache is for a noiseless medium)."""
-    n = 3
-    peers = [RadioNode(NodeConfig(node_id=i + 1, role="peer", law="fixed", period_s=0.1))
-             for i in range(n)]
+    """With measurement noise, two packets on one link at one instant (a node sending twice in a
+    tick) must not share one draw: the per-instant cache is for a noiseless medium."""
     pos = np.array([[0, 0], [1.5, 0], [0, 1.0]])
-    air = Air([1, 2, 3], pos, Medium(n, ChannelParams(measurement_db=2.0), np.random.default_rng(4)))
-    reports: list = []
-    run_lockstep(Router([*peers, air], tap=reports.append), 0.1, 0.1)
-    rssi = [decode(m) for m in reports if decode(m).name == "RADIO_RSSI"]
+    air = Air([1, 2, 3], pos, Medium(3, ChannelParams(measurement_db=2.0), np.random.default_rng(4)))
     by_link: dict = {}
-    for f in rssi:
-        by_link.setdefault((f["transmitter"], f["receiver"]), []).append(f["rssi_dbm"])
-    # each link reported its data packets and the ACKs on it: every report is its own draw
-    assert by_link and all(len(v) >= 2 and len(set(v)) == len(v) for v in by_link.values()), by_link
+    for seq in (1, 2, 3):
+        tx = encode("RADIO_TX", 1, seq=seq, pa_level=31, law="fixed", dest=0, tx_dbm=0.0,
+                    psdu_bytes=34)
+        for f in map(decode, air.on_frame(tx, 0.0)):
+            by_link.setdefault(f["receiver"], []).append(f["rssi_dbm"])
+    assert sorted(by_link) == [2, 3]
+    assert all(len(set(v)) == 3 for v in by_link.values()), by_link
 
 
 def test_radio_loop_records_what_it_reads_and_sends_but_not_a_failed_send() -> None:

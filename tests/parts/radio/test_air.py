@@ -1,0 +1,170 @@
+"""The medium with airtime (mac = "csma"): when reports come, who collides, who hears through it;
+and the mesh's feedback carried in the beacons (RADIO_LINK) instead of one ACK per peer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmlink.adapters.can import decode, encode
+from swarmlink.errors import ParameterError
+from swarmlink.laws import mac
+from swarmlink.laws.channel import ChannelParams, Medium
+from swarmlink.parts.radio.air import Air
+from swarmlink.parts.radio.loop import Router, run_lockstep
+from swarmlink.parts.radio.node import LINK_ENTRIES_MAX, NodeConfig, RadioNode
+
+#: the swarm's channel (scenario.schema: R_0 −5 dBm at 10 cm, γ_t 0 dB under CSMA), no shadowing
+SWARM = ChannelParams(r0_dbm=-5.0, gamma_t=1.0, shadowing_db=0.0)
+
+
+def _tx(node: int, seq: int, tx_dbm: float = 0.0, psdu: int = 34):
+    return encode("RADIO_TX", node, seq=seq, pa_level=31, law="fixed", dest=0, tx_dbm=tx_dbm,
+                  psdu_bytes=psdu)
+
+
+def _air(pos, params: ChannelParams = SWARM, seed: int = 0) -> Air:
+    n = len(pos)
+    return Air(list(range(1, n + 1)), np.array(pos, float), Medium(n, params, np.random.default_rng(seed)),
+               mac="csma")
+
+
+def _reports(frames) -> dict[tuple[int, int], str]:
+    return {(f["transmitter"], f["receiver"]): f["delivered"] for f in map(decode, frames)}
+
+
+def test_a_packet_is_judged_once_it_has_left_the_air() -> None:
+    air = _air([[0, 0], [100, 0], [0, 100]])
+    assert air.on_frame(_tx(1, 1), 0.0) == []  # handed to the MAC, not on air yet
+    assert air.tick(0.001) == []  # backoff + CCA + turnaround + 1.28 ms: not over at 1 ms
+    got = _reports(air.tick(0.01))
+    assert got == {(1, 2): "delivered", (1, 3): "delivered"}
+    assert air.packets == 1 and air.channel_load(1.0) == pytest.approx(mac.airtime_s(34))
+
+
+def test_hidden_terminals_collide_at_the_radio_between_them() -> None:
+    """1 and 3 are 6 km apart: each reads the other at −100 dBm, below the −77 dBm CCA threshold,
+    so both find the channel clear; at 2, halfway, their packets arrive equally strong."""
+    air = _air([[0, 0], [3000, 0], [6000, 0]])
+    collided = clean = 0
+    for k in range(200):
+        t = k * 0.1
+        air.on_frame(_tx(1, k % 256, psdu=127), t)
+        air.on_frame(_tx(3, k % 256, psdu=127), t)
+        got = _reports(air.tick(t + 0.05))
+        both = got[(1, 2)] == got[(3, 2)] == "lost"
+        collided += both
+        clean += got[(1, 2)] == got[(3, 2)] == "delivered"
+    # two 4.3 ms packets, each 0–7 backoffs of 0.32 ms: they overlap nearly every time; the few
+    # that do not are heard. (At 2, neither is ever heard alone through the other: SINR ≈ 0 dB.)
+    assert collided > 150 and collided + clean == 200
+
+
+def test_a_radio_that_hears_its_neighbour_defers_instead_of_colliding() -> None:
+    air = _air([[0, 0], [50, 0], [25, 40]])
+    lost = 0
+    for k in range(200):
+        t = k * 0.1
+        air.on_frame(_tx(1, k % 256, psdu=127), t)
+        air.on_frame(_tx(2, k % 256, psdu=127), t)
+        got = _reports(air.tick(t + 0.05))
+        lost += got[(1, 3)] == "lost" or got[(2, 3)] == "lost"
+    # only when both draw the same backoff slot (1 in 8) do they both find the channel clear
+    assert lost / 200 == pytest.approx(1 / 8, abs=0.07)
+
+
+def test_a_radio_on_air_hears_nothing_else() -> None:
+    air = _air([[0, 0], [50, 0]])
+    deaf = 0
+    for k in range(100):
+        air.on_frame(_tx(1, k % 256, psdu=127), k * 0.1)
+        air.on_frame(_tx(2, k % 256, psdu=127), k * 0.1)
+        got = _reports(air.tick(k * 0.1 + 0.05))
+        overlapped = got[(1, 2)] == got[(2, 1)] == "lost"
+        deaf += overlapped
+        assert overlapped or got[(1, 2)] == got[(2, 1)] == "delivered"
+    assert deaf > 0
+
+
+def test_air_checks_its_mac_and_jitter() -> None:
+    m = Medium(2, SWARM)
+    with pytest.raises(ParameterError, match="mac"):
+        Air([1, 2], np.zeros((2, 2)), m, mac="aloha")
+    with pytest.raises(ParameterError, match="jitter"):
+        Air([1, 2], np.zeros((2, 2)), m, mac="csma", handoff_jitter_s=-1.0)
+
+
+def _mesh(n: int, mac_name: str, r_t_dbm: float, spacing_m: float = 40.0, seed: int = 3):
+    peers = [RadioNode(NodeConfig(node_id=i + 1, role="peer", law="all_to_all", r_t_dbm=r_t_dbm,
+                                  period_s=1.0, phase_s=(i * 0.37) % 1.0)) for i in range(n)]
+    side = int(np.ceil(np.sqrt(n)))
+    pos = spacing_m * np.c_[np.arange(n) % side, np.arange(n) // side].astype(float)
+    medium = Medium(n, ChannelParams(r0_dbm=-5.0, gamma_t=1.0, shadowing_db=1.0),
+                    np.random.default_rng(seed))
+    air = Air(list(range(1, n + 1)), pos, medium, mac=mac_name, handoff_jitter_s=0.1)
+    return peers, air, pos, medium
+
+
+def test_a_mesh_larger_than_one_beacon_table_closes_the_all_to_all_loop() -> None:
+    """20 peers, 4 table entries a beacon: each peer hears of itself from a peer every 5 beacons,
+    takes it as that beacon's gain, and still drives the mean RSS at its peers to R_t (5.1.9).
+    (Under cdma 20 radios on air at once are past the Fig 5.4 capacity; test_radio_node has
+    the four-peer cdma mesh.)"""
+    n, r_t = 20, -72.0  # on this 200 m grid a node at 0 dBm reaches −61…−65 dBm on average
+    peers, air, pos, medium = _mesh(n, "csma", r_t)
+    frames: list = []
+    run_lockstep(Router([*peers, air], tap=frames.append), 40.0, 0.05)
+    g = medium.gains_db(pos)
+    rss = 10 ** ((np.array([p.tx_dbm for p in peers])[:, None] + g) / 10)
+    off = ~np.eye(n, dtype=bool)
+    e_dbm = 10 * np.log10(rss[off].reshape(n, n - 1).mean(axis=1))
+    # PA_LEVEL steps and the 1 dB RSSI register: ±2 dB, as for the four-peer mesh
+    assert np.all(np.abs(e_dbm - r_t) <= 2.0), e_dbm
+    assert all(p.tx_dbm < 0 for p in peers)  # the law acted: nobody is pinned at P_max
+    # what each node learnt of its links from the tables is the link's gain, to the register's 1 dB
+    err = [gd - g[i, j - 1] for i, p in enumerate(peers) for j, (gd, *_) in p._gain_db.items()]
+    assert len(err) == n * (n - 1) and np.max(np.abs(err)) <= 1.0
+    names = [decode(m).name for m in frames]
+    beacons = names.count("RADIO_TX")
+    # the feedback rides on the beacons: at most LINK_ENTRIES_MAX entries each, and no ACKs
+    assert "RADIO_ACK" not in names and 0 < names.count("RADIO_LINK") <= LINK_ENTRIES_MAX * beacons
+
+
+def test_an_entry_in_a_beacon_that_was_not_heard_is_not_used() -> None:
+    node = RadioNode(NodeConfig(node_id=1, role="peer", law="all_to_all", period_s=1.0))
+    node.tick(0.0)  # our beacon seq 1 at 0 dBm
+    entry = encode("RADIO_LINK", 2, seq=5, peer=1, peer_seq=1, lqi=100, rssi_dbm=-60.0)
+
+    def verdict(delivered: str):
+        return encode("RADIO_RSSI", 127, receiver=1, transmitter=2, seq=5, kind="data",
+                      delivered=delivered, lqi=100, rssi_dbm=-61.0, cir_db=20.0)
+
+    node.on_frame(entry, 0.5)
+    node.on_frame(verdict("lost"), 0.5)
+    assert node._gain_db == {}
+    node.on_frame(entry, 0.6)
+    node.on_frame(verdict("delivered"), 0.6)
+    # heard at −60 dBm of our 0 dBm beacon: G = −60 dB, of our latest beacon (lag 0)
+    assert node._gain_db == {2: (-60.0, 0.6, 0, 1)}
+
+
+def test_a_radio_its_peers_stopped_hearing_raises_its_power() -> None:
+    """Two peers 2 m apart settle near −10 dBm for R_t = −75 dBm; 40 m apart neither hears the
+    other at that power. Their last reports say the link was fine: without the stale rule each
+    would hold −10 dBm for ever; with it, an unrefreshed report counts at the sensitivity."""
+    from swarmlink.parts.radio import table53
+
+    peers = [RadioNode(NodeConfig(node_id=k + 1, role="peer", law="all_to_all", r_t_dbm=-75.0))
+             for k in range(2)]
+    air = Air([1, 2], np.array([(0, 0, 0), (2, 0, 0)], float),
+              Medium(2, table53.STATIC, np.random.default_rng(0)))
+    router = Router([*peers, air])
+    for k in range(40):
+        router.tick(k * 0.05)
+    assert all(p.tx_dbm <= -8.0 for p in peers)
+    router.receive(encode("RADIO_POSITION", 2, x_m=40.0, y_m=0.0, z_m=0.0), 2.0)
+    heard = []
+    for k in range(40, 200):
+        heard += [f for f in map(decode, router.tick(k * 0.05))
+                  if f.name == "RADIO_RSSI" and f["delivered"] == "delivered"]
+    assert max(p.tx_dbm for p in peers) >= -4.0 and heard
