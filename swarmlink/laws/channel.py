@@ -23,7 +23,7 @@ import numpy.typing as npt
 from scipy.special import comb
 
 from swarmlink.errors import ParameterError
-from swarmlink.laws import cc2420
+from swarmlink.laws import cc2420, mac
 from swarmlink.laws.power import fading_step_db, reciprocal_shadowing_db
 
 R0_DBM = -39.0  # RSS at d_0 from a 0 dBm MicaZ, dBm (thesis Table 5.2: E(R_0) ≈ −39 dBm)
@@ -47,6 +47,9 @@ class ChannelParams:
     gamma_t: float = 0.1  # CIR threshold of the receivers, linear (thesis §5.1.4)
     prr_curve: bool = False  # thin deliveries with the O-QPSK reception curve of the SNR
     packet_bytes: int = cc2420.PACKET_BYTES
+    #: CCA energy threshold of the airtime model (mac "csma"), dBm: the CC2420's reset value;
+    #: 802.15.4 allows up to 10 dB above the sensitivity (−85 dBm here)
+    cca_dbm: float = mac.CCA_THRESHOLD_DBM
 
     def __post_init__(self) -> None:
         for name in ("d0_m", "exponent", "coherence_s", "gamma_t"):
@@ -57,6 +60,8 @@ class ChannelParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"channel {name}={v!r}: expected a finite σ ≥ 0")
+        if not math.isfinite(self.cca_dbm):
+            raise ParameterError(f"channel cca_dbm={self.cca_dbm!r}: expected a finite dBm")
         if self.packet_bytes < 1:
             raise ParameterError(f"channel packet_bytes={self.packet_bytes}: expected ≥ 1")
 

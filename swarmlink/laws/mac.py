@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmlink.errors import ParameterError
-from swarmlink.laws.cc2420 import AIR_RATE_BPS
+from swarmlink.laws import cc2420
 
 SYMBOL_S = 16e-6
 PHY_HEADER_BYTES = 6  # preamble 4 B, SFD 1 B, PHR 1 B (§6.3.1)
@@ -32,7 +32,7 @@ TURNAROUND_S = 12 * SYMBOL_S  # aTurnaroundTime RX→TX, 192 µs
 MAC_MIN_BE = 3
 MAC_MAX_BE = 5
 MAC_MAX_CSMA_BACKOFFS = 4
-CCA_THRESHOLD_DBM = -77.0  # CC2420 CCA_THR reset value (datasheet, CCA mode 1)
+CCA_THRESHOLD_DBM = float(cc2420.CCA_THR_RESET + cc2420.RSSI_OFFSET_DB)  # CC2420 reset: −77 dBm
 #: the medium's MACs: the thesis' every-radio-on-air CDMA, or airtime with CSMA-CA (this module)
 MACS = ("csma", "cdma")
 
@@ -41,7 +41,7 @@ def airtime_s(psdu_bytes: int) -> float:
     """Time on air of one PPDU: synchronisation header, PHR and the PSDU at 250 kbit/s."""
     if not 1 <= psdu_bytes <= MAX_PSDU_BYTES:
         raise ParameterError(f"psdu_bytes={psdu_bytes!r}: expected 1..{MAX_PSDU_BYTES}")
-    return (PHY_HEADER_BYTES + psdu_bytes) * 8 / AIR_RATE_BPS
+    return (PHY_HEADER_BYTES + psdu_bytes) * 8 / cc2420.AIR_RATE_BPS
 
 
 @dataclass

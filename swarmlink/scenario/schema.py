@@ -320,9 +320,14 @@ def cross_check(s: Scenario) -> None:
     if bad:
         raise ScenarioError(f"{src}: radio.medium: unknown key(s) {bad}; allowed: {sorted(names)}")
     try:
-        s.radio.channel_params()
+        params = s.radio.channel_params()
     except (TypeError, ValueError) as err:
         raise ScenarioError(f"{src}: radio.medium: {err}") from err
+    if s.radio.mac == "csma" and not params.cca_dbm > params.noise_floor_dbm:
+        raise ScenarioError(
+            f"{src}: radio.medium.cca_dbm: {params.cca_dbm:g} dBm is not above the noise floor "
+            f"({params.noise_floor_dbm:g} dBm): under mac = \"csma\" no CCA would find the channel clear"
+        )
     if s.outputs.tracks == TrackFormat.PARQUET:  # say so now, not after the run
         missing = [m for m in PARQUET_MODULES if importlib.util.find_spec(m) is None]
         if missing:

@@ -66,6 +66,12 @@ BAD = [
     # medium keys are ChannelParams fields, checked on load (not first when the medium is built)
     pytest.param(BASE + "[radio]\nmedium = { gamma_tt = 0.1 }\n", "radio.medium",
                  "unknown key(s) ['gamma_tt']", id="medium-key"),
+    # a CCA threshold at the noise floor would never find the channel clear
+    pytest.param(BASE + "[radio]\nmedium = { cca_dbm = -100.0 }\n", "radio.medium.cca_dbm",
+                 "not above the noise floor", id="cca-floor"),
+    # the MAC is one of two
+    pytest.param(BASE + '[radio]\nmac = "aloha"\n', "radio.mac", "expected one of csma, cdma",
+                 id="mac-choice"),
     # the swarm network is a mesh: a client-server law is refused on load, by check as by run
     pytest.param(BASE + '[radio]\nlaw = "centralised_linear"\n', "radio.law",
                  "mesh of peers", id="law-not-mesh"),

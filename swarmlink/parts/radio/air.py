@@ -66,6 +66,12 @@ class Air:
             raise ParameterError(f"air: {len(node_ids)} distinct node ids for {medium.n} radios")
         if mac not in MACS:
             raise ParameterError(f"air mac={mac!r}: expected one of {', '.join(MACS)}")
+        p = medium.params
+        if mac == "csma" and not p.cca_dbm > p.noise_floor_dbm:
+            raise ParameterError(
+                f"air cca_dbm={p.cca_dbm:g}: expected above the noise floor "
+                f"({p.noise_floor_dbm:g} dBm), or no CCA would ever find the channel clear"
+            )
         if not handoff_jitter_s >= 0:
             raise ParameterError(f"air handoff_jitter_s={handoff_jitter_s!r}: expected ≥ 0")
         self.node_ids = list(node_ids)
@@ -76,7 +82,7 @@ class Air:
         self.motion = motion
         self.mac = mac
         self.handoff_jitter_s = handoff_jitter_s
-        self.csma = Csma(medium.n, medium.rng) if mac == "csma" else None
+        self.csma = Csma(medium.n, medium.rng, medium.params.cca_dbm) if mac == "csma" else None
         self.tx_dbm = np.full(len(node_ids), np.nan)  # NaN: not heard yet
         self.bad_frame_count = 0
         self.packets = 0  # packets put on air (csma: that got channel access)

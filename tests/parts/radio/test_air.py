@@ -60,6 +60,24 @@ def test_hidden_terminals_collide_at_the_radio_between_them() -> None:
     assert collided > 150 and collided + clean == 200
 
 
+def test_a_more_sensitive_cca_turns_hidden_terminals_into_deferring_ones() -> None:
+    """The same 6 km line with the CCA at −99 dBm (radio.medium.cca_dbm): 1 and 3 now hear each
+    other above the −100 dBm noise floor, so only a shared backoff slot (1 in 8) lets them collide
+    at 2. A threshold at or below the noise floor would never find the channel clear: refused."""
+    from dataclasses import replace
+
+    with pytest.raises(ParameterError, match="cca_dbm"):
+        _air([[0, 0], [1, 0]], replace(SWARM, cca_dbm=-100.0))
+    air = _air([[0, 0], [3000, 0], [6000, 0]], replace(SWARM, cca_dbm=-99.0))
+    collided = 0
+    for k in range(200):
+        air.on_frame(_tx(1, k % 256, psdu=127), k * 0.1)
+        air.on_frame(_tx(3, k % 256, psdu=127), k * 0.1)
+        got = _reports(air.tick(k * 0.1 + 0.05))
+        collided += got[(1, 2)] == got[(3, 2)] == "lost"
+    assert collided / 200 == pytest.approx(1 / 8, abs=0.07)
+
+
 def test_a_radio_that_hears_its_neighbour_defers_instead_of_colliding() -> None:
     air = _air([[0, 0], [50, 0], [25, 40]])
     lost = 0
