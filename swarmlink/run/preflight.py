@@ -22,11 +22,10 @@ from swarmlink.errors import ContourError, ParameterError, ScenarioError
 from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import Area
 from swarmlink.parts.agent.config import guarded_areas
-from swarmlink.parts.vehicle.airframe import sink_rate_m_s
 from swarmlink.parts.vehicle.fdm import envelope_of
-from swarmlink.run.scoring import release_altitude_bound_m
 from swarmlink.scenario import Scenario, default, load
 from swarmlink.scenario.check import summary
+from swarmlink.scenario.descent import release_altitude_bound_m, sink_rate_m_s
 
 #: MAVLink system ids of the units are 1..N and their radio node ids too; 255 is the ground station's
 MAX_UNITS = min(MAX_RADIO_NODE_ID, 254)

@@ -13,13 +13,12 @@ from typing import Any
 import numpy as np
 
 from swarmlink.adapters.contracts import HubCounters
-from swarmlink.laws import analysis, metrics
-from swarmlink.parts.agent.config import guarded_areas
+from swarmlink.laws import metrics
 from swarmlink.parts.agent.controller import LANDED_ALT_M
 from swarmlink.parts.radio.host import RADIO_PERIOD_S
-from swarmlink.parts.vehicle.airframe import sink_rate_m_s
 from swarmlink.run.recording import Recorder
 from swarmlink.scenario import Scenario
+from swarmlink.scenario.descent import release_altitude_bound_m
 
 
 def _versions() -> dict[str, str]:
@@ -34,35 +33,6 @@ def _versions() -> dict[str, str]:
 
 def _r(x: float, nd: int = 6) -> float | None:
     return None if x is None or not math.isfinite(x) else round(float(x), nd)
-
-
-def release_altitude_bound_m(scn: Scenario) -> float:
-    """The glider form of Prop 4.3.5 with the corrected t_m, per area; the largest.
-
-    t_m uses the reference-point dynamics (the thesis' point mass) from the release pattern; the
-    sink rate is the vehicle's at its airspeed (minisgs table, README), so h > w·t_m; NaN (null)
-    for an aircraft whose sink rate we have not measured.
-    """
-    sink = sink_rate_m_s(scn.units.aircraft, scn.units.airspeed_m_s)
-    if not math.isfinite(sink):
-        return math.nan
-    z0 = scn.release_positions()
-    assignment = scn.assignment()
-    worst = 0.0
-    for a, area in enumerate(guarded_areas(scn.formation_areas(), scn.controller.guard_m)):
-        zz = z0[assignment == a]
-        if zz.size < 2 or not area.params.two_stage:
-            continue
-        try:
-            b = analysis.convergence_from_release(zz, area)
-        except ValueError:
-            return math.nan  # the X-swarm hypothesis fails for this release: no bound
-        centre, r = area.circle
-        t_m = max(
-            b.corrected_s, float(np.max(np.abs(zz - centre)) - r) / scn.controller.ref_speed_max_m_s
-        )
-        worst = max(worst, analysis.release_altitude_glider(t_m, sink))
-    return worst
 
 
 #: sitl mode kept up when at least this share of the controller ticks and radio packets due were made

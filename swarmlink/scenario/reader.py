@@ -47,7 +47,8 @@ _UNITS_KEYS = (
 )  # fmt: skip
 _CONTROLLER_KEYS = (
     "output", "rate_hz", "mass_kg", "ref_speed_max_m_s", "d_0_m", "d_c_m", "peer_age_limit_s",
-    "own_stale_s", "failsafe_s", "freeze_alt_m", "switch_quorum", "guard_m",
+    "peer_hold_s", "own_stale_s", "failsafe_s", "freeze_alt_m", "switch_quorum", "switch_by_s",
+    "guard_m",
 )  # fmt: skip
 _RADIO_KEYS = ("law", "R_t_dbm", "packet_loss", "range_m", "medium")
 _OUTPUTS_KEYS = ("tracks", "tlog", "can_log", "plot")
@@ -154,12 +155,26 @@ def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
         d_0_m=_d_0_m(t),
         d_c_m=t.number("d_c_m", math.inf, gt=0, allow_inf=True),
         peer_age_limit_s=t.number("peer_age_limit_s", 3.0, gt=0),
+        peer_hold_s=t.number("peer_hold_s", 15.0, gt=0),
         own_stale_s=t.number("own_stale_s", 1.0, gt=0),
         failsafe_s=t.number("failsafe_s", 5.0, gt=0),
         freeze_alt_m=t.number("freeze_alt_m", None, gt=0),
         switch_quorum=t.number("switch_quorum", 0.75, gt=0, le=1),
+        switch_by_s=_switch_by_s(t),
         guard_m=t.number("guard_m", 35.0, ge=0),
     )
+
+
+def _switch_by_s(t: Table) -> float | None:
+    """"auto" (None: derived from the release, scenario.descent.switch_by_s), or seconds; inf
+    turns the fallback switch off."""
+    if t.raw("switch_by_s", "auto") == "auto":
+        return None
+    try:
+        return t.number("switch_by_s", gt=0, allow_inf=True)
+    except ScenarioError:
+        raise t.error("switch_by_s", f'expected "auto" or a number of seconds > 0 (inf for no '
+                      f"fallback), got {show(t.raw('switch_by_s'))}") from None
 
 
 def _radio(t: Table) -> RadioSpec:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from enum import StrEnum
 from pathlib import Path
@@ -88,10 +89,12 @@ class ControllerSpec:
     d_0_m: float  # operational diameter (4.4.1)
     d_c_m: float  # sensing/communication range for F_M (4.4.8); inf for none
     peer_age_limit_s: float
+    peer_hold_s: float  # a peer silent for longer than peer_age_limit_s counts, held, this long
     own_stale_s: float
     failsafe_s: float
     freeze_alt_m: float | None  # None: no freeze stage (§4.4.2)
     switch_quorum: float
+    switch_by_s: float | None  # a unit still in stage 1 this long after release switches; None: "auto"
     guard_m: float  # reference points keep this far inside an area: the vehicle circles them
 
 
@@ -208,7 +211,7 @@ class Scenario:
                         k_AC=w.get("k_AC", 0.0),
                         k_O=w.get("k_O", 0.0),
                     )
-                    circle = None  # the guarded contour's own (parts.agent.config.guarded_areas)
+                    circle = None  # the guarded contour's own (guarded_areas)
                 params = params.with_(d_0=ctl.d_0_m, d_c=ctl.d_c_m)
             except ParameterError as err:
                 raise ScenarioError(f"{self.source}: areas[{i}].weights: {err}") from err
@@ -302,6 +305,14 @@ class Scenario:
 
 
 
+def guarded_areas(areas: Sequence[Area], guard_m: float) -> tuple[Area, ...]:
+    """The areas the agents steer reference points into: each inset by ``guard_m``, so a glider
+    circling its reference lands inside the real area. The weights stay the real area's; the
+    stage-1 circle is the inset's own (or the one given by hand), so "gathered" and "inside" are
+    judged on the contour the references are steered into (docs/theory.md §5, §17)."""
+    return tuple(Area(a.contour.inset(guard_m), a.params, a.stage1_circle) for a in areas)
+
+
 def cross_check(s: Scenario) -> None:
     """Rules between keys, checked on load and after overrides."""
     src, ctl = s.source, s.controller
@@ -328,6 +339,12 @@ def cross_check(s: Scenario) -> None:
     if not ctl.d_c_m > ctl.d_0_m:
         raise ScenarioError(
             f"{src}: controller.d_c_m: expected > d_0_m ({ctl.d_0_m:g}), got {show(ctl.d_c_m)}"
+        )
+    if not ctl.peer_hold_s >= ctl.peer_age_limit_s:
+        raise ScenarioError(
+            f"{src}: controller.peer_hold_s: expected ≥ peer_age_limit_s "
+            f"({ctl.peer_age_limit_s:g}): a peer is held only once it is silent, got "
+            f"{show(ctl.peer_hold_s)}"
         )
     if not ctl.failsafe_s > ctl.own_stale_s:
         raise ScenarioError(
@@ -385,6 +402,8 @@ def jsonable(value: Any) -> Any:
         }
         if isinstance(value, AreaSpec) and value.weights is None:
             out["weights"] = "auto"
+        if isinstance(value, ControllerSpec) and value.switch_by_s is None:
+            out["switch_by_s"] = "auto"
         return out
     if isinstance(value, float) and math.isinf(value):
         return "inf" if value > 0 else "-inf"

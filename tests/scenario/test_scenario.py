@@ -135,6 +135,15 @@ BAD = [
     # failsafe_s ≤ own_stale_s
     pytest.param(BASE + "[controller]\nown_stale_s = 2\nfailsafe_s = 2\n", "controller.failsafe_s",
                  "expected > own_stale_s (2), got 2", id="failsafe-le-stale"),
+    # a peer held for less time than it takes to count as silent
+    pytest.param(BASE + "[controller]\npeer_age_limit_s = 5\npeer_hold_s = 4\n",
+                 "controller.peer_hold_s", "expected ≥ peer_age_limit_s (5)", id="hold-lt-age"),
+    # switch_by_s neither "auto" nor seconds
+    pytest.param(BASE + '[controller]\nswitch_by_s = "never"\n', "controller.switch_by_s",
+                 'expected "auto" or a number of seconds > 0 (inf for no fallback), got \'never\'',
+                 id="switch-by-str"),
+    pytest.param(BASE + "[controller]\nswitch_by_s = 0\n", "controller.switch_by_s",
+                 'expected "auto" or a number of seconds > 0', id="switch-by-zero"),
     # freezing above the release altitude
     pytest.param(BASE + "[controller]\nfreeze_alt_m = 400\n", "controller.freeze_alt_m",
                  "below the release altitude units.alt_m (260)", id="freeze-above-release"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from swarmlink.adapters.mavlink.codec import Signing, signing_for
@@ -10,17 +11,11 @@ from swarmlink.laws.contour import Contour
 from swarmlink.laws.formation import Area, check_step
 from swarmlink.laws.geo import LocalFrame
 from swarmlink.scenario import ControllerSpec, Output, Scenario
+from swarmlink.scenario.descent import switch_by_s
+from swarmlink.scenario.schema import guarded_areas
 
 #: a late tick moves the reference by at most this many controller periods (docs/theory.md §17)
 MAX_CATCHUP = 5
-
-
-def guarded_areas(areas: list[Area], guard_m: float) -> tuple[Area, ...]:
-    """The areas the agents steer reference points into: each inset by ``guard_m``, so a glider
-    circling its reference lands inside the real area. The weights stay the real area's; the
-    stage-1 circle is the inset's own (or the one given by hand), so "gathered" and "inside" are
-    judged on the contour the references are steered into (docs/theory.md §5, §17)."""
-    return tuple(Area(a.contour.inset(guard_m), a.params, a.stage1_circle) for a in areas)
 
 
 @dataclass(frozen=True)
@@ -33,6 +28,9 @@ class AgentConfig:
     airspeed_m_s: float  # asked of the vehicle when guided
     obstacles: tuple[Contour, ...] = ()
     signing: Signing | None = None  # MAVLink 2 signing of its links (docs: README, security)
+    #: still in stage 1 this long after release (its first own position): switch on its own
+    #: (docs/theory.md §9.1); inf: never, as the thesis' rule
+    switch_by_s: float = math.inf
 
     def __post_init__(self) -> None:
         n = len(self.assignment)
@@ -44,6 +42,11 @@ class AgentConfig:
         for key in ("rate_hz", "ref_speed_max_m_s", "peer_age_limit_s", "own_stale_s"):
             if not getattr(c, key) > 0:
                 raise ParameterError(f"agent {key}={getattr(c, key)!r}: expected > 0")
+        if not c.peer_hold_s >= c.peer_age_limit_s:
+            raise ParameterError(f"agent peer_hold_s={c.peer_hold_s!r}: expected ≥ "
+                                 f"peer_age_limit_s={c.peer_age_limit_s!r}")
+        if not self.switch_by_s >= 0:
+            raise ParameterError(f"agent switch_by_s={self.switch_by_s!r}: expected ≥ 0 (inf: none)")
         if not self.airspeed_m_s > 0:
             raise ParameterError(f"agent airspeed_m_s={self.airspeed_m_s!r}: expected > 0")
         if not c.failsafe_s > c.own_stale_s:
@@ -57,15 +60,17 @@ class AgentConfig:
     ) -> AgentConfig:
         """Unit ``unit``'s agent; ``areas``: the scenario's formation areas, if already built."""
         areas = scn.formation_areas() if areas is None else areas
+        steered = guarded_areas(areas, scn.controller.guard_m)
         return cls(
             unit=unit,
             frame=scn.origin,
-            areas=guarded_areas(areas, scn.controller.guard_m),
+            areas=steered,
             assignment=tuple(int(a) for a in scn.assignment()),
             controller=scn.controller,
             airspeed_m_s=scn.units.airspeed_m_s,
             obstacles=tuple(scn.obstacle_contours()),
             signing=signing_for(scn.mavlink.signing_key),
+            switch_by_s=switch_by_s(scn, steered),
         )
 
     @property

@@ -1,15 +1,12 @@
 """What a glider is before JSBSim runs it: where it is released, and what minisgs can do.
 
-No JSBSim here: the orchestrator places vehicles and scores release altitudes without loading a
-flight model.
+No JSBSim here: the orchestrator places vehicles without loading a flight model.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from swarmlink.errors import ParameterError
 from swarmlink.parts.vehicle.autopilot import Envelope
@@ -28,26 +25,7 @@ MINISGS_ENVELOPE = Envelope(
     airspeed_max_m_s=15.0,
     orbit_radius_min_m=20.0,
 )
-
-#: minisgs sink rate by airspeed, measured with this SITL (README table): (airspeed m/s, sink m/s)
-MINISGS_SINK = (
-    (5.2, 0.25),
-    (6.0, 0.24),
-    (7.0, 0.19),
-    (8.0, 0.28),
-    (10.0, 0.54),
-    (12.0, 0.94),
-    (15.0, 1.83),
-)
-
-
-def sink_rate_m_s(aircraft: str, airspeed_m_s: float) -> float:
-    """Still-air sink rate at ``airspeed_m_s``: measured for minisgs; NaN for a model we have not
-    measured (no sink rate is better than minisgs' applied to another airframe)."""
-    if aircraft != DEFAULT_AIRCRAFT:
-        return math.nan
-    v, w = zip(*MINISGS_SINK, strict=True)
-    return float(np.interp(airspeed_m_s, v, w))
+# its sink rate by airspeed, what the scenario's descent is judged on: swarmlink.scenario.descent
 
 
 @dataclass(frozen=True)

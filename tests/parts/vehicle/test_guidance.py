@@ -15,7 +15,7 @@ from swarmlink.adapters.mavlink.messages import (
     VELOCITY_ONLY,
 )
 from swarmlink.parts.clock import StepClock
-from swarmlink.parts.vehicle.airframe import MINISGS_ENVELOPE, InitialState, sink_rate_m_s
+from swarmlink.parts.vehicle.airframe import MINISGS_ENVELOPE, InitialState
 from swarmlink.parts.vehicle.autopilot import Mode, VelocitySetpoint, wrap_pi
 from swarmlink.parts.vehicle.node import SitlNode, make_node
 
@@ -232,10 +232,3 @@ def test_another_jsbsim_model_loads_with_an_estimated_envelope_and_glides() -> N
     assert all(env.airspeed_stall_m_s < s.airspeed_m_s < env.airspeed_max_m_s for s in states)
     mean_v = sum(s.airspeed_m_s for s in states) / len(states)
     assert mean_v == pytest.approx(env.airspeed_cruise_m_s, rel=0.15)
-
-
-def test_sink_rate_is_measured_for_minisgs_only():
-
-    assert sink_rate_m_s("minisgs", 12.0) == 0.94
-    assert sink_rate_m_s("minisgs", 11.0) == pytest.approx((0.54 + 0.94) / 2)
-    assert math.isnan(sink_rate_m_s("c172x", 12.0))  # never another airframe's borrowed numbers
