@@ -207,14 +207,17 @@ class TickRecord:
     v_ref: complex
     stage: int
     setpoint: SetpointKind
-    peers_known: int
+    peers_known: int  # peers the controller counts, held ones included
+    peers_heard: int  # peers heard within peer_age_limit_s (landed ones too): the network
+    switched_by: str = ""  # the stage-switch rule that moved it to stage 2 ("" until then)
 
 
 #: ``agent-N.csv``: an agent's own rows, merged into the run's tracks.csv
 AGENT_TRACK_COLUMNS = (
     "t_s", "x", "y", "alt_m", "vx", "vy", "ref_x", "ref_y", "ref_vx", "ref_vy", "stage",
-    "setpoint", "peers_known",
+    "setpoint", "peers_known", "peers_heard", "switched_by",
 )  # fmt: skip
+_TEXT_COLUMNS = ("setpoint", "switched_by")
 #: ``tracks.csv`` (and ``tracks.parquet``): every unit's ticks, sorted by time then unit
 TRACK_COLUMNS = (
     "t", "unit", "lat", "lon", "alt", "x", "y", "vx", "vy", "stage", "setpoint", "ref_x", "ref_y",
@@ -233,6 +236,7 @@ class AgentTrackWriter:
         self._csv.writerow([
             round(r.t_s, 3), r.z.real, r.z.imag, r.alt_m, r.v.real, r.v.imag, r.z_ref.real,
             r.z_ref.imag, r.v_ref.real, r.v_ref.imag, int(r.stage), r.setpoint.value, r.peers_known,
+            r.peers_heard, str(r.switched_by),
         ])  # fmt: skip
 
     def close(self) -> None:
@@ -257,9 +261,12 @@ def read_agent_track(path: Path) -> tuple[list[TickRecord], int]:
 
 
 def _tick_record(row: dict[str, str]) -> TickRecord:
-    f = {k: float(row[k]) for k in AGENT_TRACK_COLUMNS if k != "setpoint"}
+    f = {k: float(row[k]) for k in AGENT_TRACK_COLUMNS if k not in _TEXT_COLUMNS}
+    switched_by = row["switched_by"]
+    if not isinstance(switched_by, str):  # a row cut short: DictReader gives None
+        raise ValueError("switched_by missing")
     return TickRecord(
         f["t_s"], complex(f["x"], f["y"]), f["alt_m"], complex(f["vx"], f["vy"]),
         complex(f["ref_x"], f["ref_y"]), complex(f["ref_vx"], f["ref_vy"]), int(f["stage"]),
-        SetpointKind(row["setpoint"]), int(f["peers_known"]),
+        SetpointKind(row["setpoint"]), int(f["peers_known"]), int(f["peers_heard"]), switched_by,
     )  # fmt: skip

@@ -13,7 +13,8 @@ Obstacle forces (4.4.6) add in every stage; the sum is saturated at ``F_max`` (4
 
 Knowledge of peers may be partial: ``known[i, j]`` is where unit i last heard unit j. The stage switch
 is then decided per unit on what it knows, and the switch spreads with the messages: the rule is in
-:meth:`Formation.update_stage`.
+:meth:`Formation.update_stage`, with an optional fallback by time since release (``switch_by_s``,
+off by default: the thesis has none).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +38,14 @@ class Stage(IntEnum):
     COHESIVE = 1  # stage 1: attraction to the stage-1 circle (§4.2)
     FORMATION = 2  # stage 2: the chapter-3 controller inside the area
     FROZEN = 3  # the optional freeze of §4.4.2: relative positions held for the landing
+
+
+class SwitchRule(StrEnum):
+    """Which rule of :meth:`Formation.update_stage` moved a unit to stage 2 (docs/theory.md §9)."""
+
+    EVIDENCE = "evidence"  # every unit it knows of inside the stage-1 circle, and a quorum known
+    HEARD = "heard"  # a unit of its area it knows of had switched already
+    FALLBACK = "fallback"  # still in stage 1 ``switch_by_s`` after its release (§9.1)
 
 
 @dataclass(frozen=True)
@@ -104,8 +113,11 @@ class Formation:
     obstacles: Sequence[Contour] = ()
     freeze_alt_m: float | None = None
     switch_quorum: float = 1.0  # fraction of an area's units a unit must know to decide the switch
+    switch_by_s: float = math.inf  # still in stage 1 this long after release: switch (inf: never)
     stage: np.ndarray = field(init=False)
     frozen: bool = field(init=False, default=False)
+    #: unit -> the rule that switched it to stage 2 (units that started there have none)
+    switched_by: dict[int, SwitchRule] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.areas:
@@ -121,6 +133,8 @@ class Formation:
             )
         if not 0 < self.switch_quorum <= 1:
             raise ParameterError(f"switch_quorum={self.switch_quorum!r}: expected in (0, 1]")
+        if not self.switch_by_s >= 0:
+            raise ParameterError(f"switch_by_s={self.switch_by_s!r}: expected ≥ 0 s (inf: never)")
         self.stage = np.array([self._initial_stage(a) for a in self.assignment], dtype=np.int8)
 
     @classmethod
@@ -175,6 +189,7 @@ class Formation:
         known: np.ndarray | None = None,
         known_mask: np.ndarray | None = None,
         rows: np.ndarray | None = None,
+        t_s: float | None = None,
     ) -> None:
         """Latch stage 1 → 2 and enter freeze; with ``rows``, decide only for those units (an agent
         decides for itself on what it knows).
@@ -182,9 +197,11 @@ class Formation:
         Rule (Remark 4.2.1 made decentralised): unit i of area a switches when every unit of a it
         knows of — itself included — is inside the stage-1 circle and it knows at least
         ``switch_quorum`` of the area's units; or when a unit it knows of has switched already (the
-        stage travels with the position). With full knowledge every unit of the area switches on
-        the same step: the thesis' swarm-wide event. Freeze is entered swarm-wide when any active
-        unit is at or below ``freeze_alt_m``.
+        stage travels with the position). What it knows is what the caller passes: an agent passes
+        the peers it holds too, at their last known points. With full knowledge every unit of the
+        area switches on the same step: the thesis' swarm-wide event. Fallback (docs/theory.md
+        §9.1): at ``t_s`` (time since release) ≥ ``switch_by_s`` a unit switches on its own. Freeze
+        is entered swarm-wide when any active unit is at or below ``freeze_alt_m``.
         """
         act = self.active
         if self.freeze_alt_m is not None and alt_m is not None and not self.frozen:
@@ -194,6 +211,7 @@ class Formation:
         if known is not None and known_mask is None:
             known_mask = np.ones(known.shape, bool)
         new_stage = self.stage.copy()
+        late = t_s is not None and t_s >= self.switch_by_s
         for a, area in enumerate(self.areas):
             members = self.assignment == a
             cand = np.flatnonzero(members & (self.stage == Stage.COHESIVE))
@@ -204,7 +222,9 @@ class Formation:
             centre, radius = area.circle
             if known is None:  # full knowledge: one swarm-wide decision for the area
                 if np.all(np.abs(z[members] - centre) <= radius):
-                    new_stage[cand] = Stage.FORMATION
+                    self._switch(new_stage, cand, SwitchRule.EVIDENCE)
+                elif late:
+                    self._switch(new_stage, cand, SwitchRule.FALLBACK)
                 continue
             for i in cand:
                 mask = np.array(known_mask[i], bool) & members
@@ -214,9 +234,18 @@ class Formation:
                 heard_stage2 = np.any(self.stage[mask] >= Stage.FORMATION)
                 quorum = mask.sum() >= self.switch_quorum * members.sum()
                 inside = np.all(np.abs(pos[mask] - centre) <= radius)
-                if heard_stage2 or (quorum and inside):
-                    new_stage[i] = Stage.FORMATION
+                if heard_stage2:
+                    self._switch(new_stage, [i], SwitchRule.HEARD)
+                elif quorum and inside:
+                    self._switch(new_stage, [i], SwitchRule.EVIDENCE)
+                elif late:
+                    self._switch(new_stage, [i], SwitchRule.FALLBACK)
         self.stage = new_stage
+
+    def _switch(self, stage: np.ndarray, units: npt.ArrayLike, rule: SwitchRule) -> None:
+        for i in np.asarray(units, dtype=int).ravel():
+            stage[i] = Stage.FORMATION
+            self.switched_by[int(i)] = rule
 
     def control(
         self,
@@ -228,9 +257,10 @@ class Formation:
         known_mask: np.ndarray | None = None,
         update: bool = True,
         rows: npt.ArrayLike | None = None,
+        t_s: float | None = None,
     ) -> np.ndarray:
         """u_i for every unit (complex N), or only for ``rows``; zero for the others and for units
-        that left. Updates the stage latch first.
+        that left. Updates the stage latch first (``t_s``: time since release, for the fallback).
 
         ``z``/``v`` are each unit's own measured position and velocity; ``known``/``known_mask``
         what each unit knows of the others (full knowledge if omitted).
@@ -243,7 +273,7 @@ class Formation:
         alt = None if alt_m is None else np.asarray(alt_m, float)
         sel = None if rows is None else np.asarray(rows, dtype=int).ravel()
         if update:
-            self.update_stage(z, alt, known, known_mask, sel)
+            self.update_stage(z, alt, known, known_mask, sel, t_s)
         u = np.zeros(n, dtype=np.complex128)
         act = self.active
         if not act.any():

@@ -76,16 +76,16 @@ def test_radio_counters_round_trip_and_refuse_what_is_not_theirs(tmp_path):
 def test_agent_track_rows_round_trip_and_a_cut_row_is_counted(tmp_path):
     p = tmp_path / "agent-1.csv"
     w = AgentTrackWriter(p)
-    recs = [TickRecord(0.1 * k, complex(k, -k), 50.0, 1 + 2j, 3 + 4j, 0.5j, 1 + k % 2,
-                       SetpointKind.POSITION if k else SetpointKind.HOLD, k) for k in range(4)]
+    recs = [TickRecord(k / 8, complex(k, -k), 50.0, 1 + 2j, 3 + 4j, 0.5j, 1 + k % 2,
+                       SetpointKind.POSITION if k else SetpointKind.HOLD, k, 3 - k,
+                       "evidence" if k % 2 else "") for k in range(4)]
     for r in recs:
         w.write(r)
     w.close()
     assert p.read_text().splitlines()[0] == ",".join(AGENT_TRACK_COLUMNS)
     rows, bad = read_agent_track(p)
     assert bad == 0 and [r.setpoint for r in rows] == [r.setpoint for r in recs]
-    assert [(r.z, r.z_ref, r.stage, r.peers_known) for r in rows] == [
-        (r.z, r.z_ref, r.stage, r.peers_known) for r in recs]
+    assert rows == recs  # every field (times in eighths: exact in a CSV), peers_heard, the rule
     with open(p, "a") as fh:
         fh.write("9.9,1.0,2.0,3")  # the agent was killed mid-row
     rows, bad = read_agent_track(p)

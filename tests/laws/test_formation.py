@@ -11,6 +11,7 @@ from swarmlink.laws.formation import (
     Formation,
     FormationParams,
     Stage,
+    SwitchRule,
     check_step,
 )
 
@@ -78,3 +79,42 @@ def test_added_units_join_the_current_stage_and_lost_units_feel_nothing():
     f.remove_units([1])
     u = f.control(np.array([10 + 0j, 20 + 0j, -20 + 0j, 40j]), np.zeros(4))
     assert u[1] == 0 and np.all(u[[0, 2, 3]] != 0)
+
+
+def test_held_peers_at_their_last_known_points_still_make_the_quorum():
+    """An agent passes the peers it holds (silent, at their last known points): a flickering peer
+    still counts towards the quorum, judged where it was last heard (docs/theory.md §9.1)."""
+    f = Formation.single(CIRCLE, P, 4, switch_quorum=0.75)
+    z = np.array([10 + 0j, 400 + 0j, 400j, -600 + 0j])  # where the units really are now
+    known = np.broadcast_to(np.array([10 + 0j, 30 + 0j, 30j, 0j]), (4, 4)).copy()
+    mask = np.zeros((4, 4), bool)
+    mask[0, :3] = True  # unit 0 holds units 1 and 2 where it last heard them; 3 it never heard
+    f.update_stage(z, known=known, known_mask=mask, rows=np.array([0]))
+    assert f.stage.tolist() == [Stage.FORMATION] + [Stage.COHESIVE] * 3
+    assert f.switched_by == {0: SwitchRule.EVIDENCE}
+    lone = Formation.single(CIRCLE, P, 4, switch_quorum=0.75)
+    only_one = mask.copy()
+    only_one[0, 2] = False  # without the held unit 2 it knows 2 of 4 < 0.75 × 4
+    lone.update_stage(z, known=known, known_mask=only_one, rows=np.array([0]))
+    assert lone.stage[0] == Stage.COHESIVE
+
+
+def test_the_fallback_switch_is_off_unless_asked_and_fires_at_switch_by_s():
+    z = np.array([500 + 0j, 10 + 0j])  # unit 0 far out: the thesis' rule never switches
+    thesis = Formation.single(CIRCLE, P, 2)
+    assert thesis.switch_by_s == float("inf")  # the reproductions keep the thesis' rule
+    thesis.update_stage(z, t_s=1e6)
+    assert np.all(thesis.stage == Stage.COHESIVE)
+    f = Formation.single(CIRCLE, P, 2, switch_by_s=60.0)
+    f.update_stage(z, t_s=59.9)
+    assert np.all(f.stage == Stage.COHESIVE)
+    f.update_stage(z, t_s=60.0)
+    assert np.all(f.stage == Stage.FORMATION) and f.switched_by == {0: "fallback", 1: "fallback"}
+    # per unit on what it knows: the fallback for unit 0, and unit 1 follows it by rule 2
+    g = Formation.single(CIRCLE, P, 2, switch_by_s=60.0)
+    known, mask = np.broadcast_to(z, (2, 2)).copy(), np.ones((2, 2), bool)
+    g.update_stage(z, known=known, known_mask=mask, rows=np.array([0]), t_s=60.0)
+    g.update_stage(z, known=known, known_mask=mask, rows=np.array([1]), t_s=10.0)
+    assert g.switched_by == {0: SwitchRule.FALLBACK, 1: SwitchRule.HEARD}
+    with pytest.raises(ParameterError, match="switch_by_s=nan"):
+        Formation.single(CIRCLE, P, 2, switch_by_s=float("nan"))

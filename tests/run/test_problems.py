@@ -83,7 +83,7 @@ def test_touchdowns_closer_than_d0_are_a_problem(tmp_path):
 
 
 def _track(rec: Recorder, k: int, t_s: float, z: complex, alt_m: float) -> None:
-    rec.tracks.append((k, TickRecord(t_s, z, alt_m, 0j, z, 0j, 2, SetpointKind.POSITION, 1)))
+    rec.tracks.append((k, TickRecord(t_s, z, alt_m, 0j, z, 0j, 2, SetpointKind.POSITION, 1, 1)))
 
 
 def test_air_separation_is_the_closest_approach_of_two_gliders_in_the_air(tmp_path):

@@ -287,7 +287,7 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path, small_scenari
     rec = Recorder(tmp_path, scn)
     for k, period in ((0, 0.1), (1, 0.2)):  # unit 1 ticked at half the controller rate
         for t in np.arange(0.0, 100.0, period):
-            record = TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, SetpointKind.POSITION, 1)
+            record = TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, SetpointKind.POSITION, 1, 1)
             rec.tracks.append((k, record))
     rec.can_log.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
     rec.close()

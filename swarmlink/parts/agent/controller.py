@@ -14,9 +14,12 @@ speed capped at ``ref_speed_max_m_s`` so the glider can follow), and says what t
 
 A peer counts with its reference point when its agent was heard within ``peer_age_limit_s``, else
 with its vehicle's position (a vehicle without an agent still repels), and not at all once below
-``LANDED_ALT_M``. Own position older than ``own_stale_s``: hold (the reference stops, the last
-setpoint is repeated); older than ``failsafe_s``: no more setpoints, so the autopilot falls back to
-its own failsafe.
+``LANDED_ALT_M``. A peer silent for longer is *held*: its last reference point (or position) counts
+until ``peer_hold_s``, so a flickering link neither drops it from F_M nor from the switch quorum.
+When no peer at all has been heard for ``peer_age_limit_s`` the network is lost: the reference
+holds where it is, inside its area, until peers are heard again (docs/theory.md §17). Own position
+older than ``own_stale_s``: hold (the reference stops, the last setpoint is repeated); older than
+``failsafe_s``: no more setpoints, so the autopilot falls back to its own failsafe.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from swarmlink.adapters.mavlink.messages import (
     GlobalPosition,
     PositionTarget,
 )
-from swarmlink.laws.formation import Formation, Stage, integrate
+from swarmlink.laws.formation import Formation, Stage, SwitchRule, integrate
 from swarmlink.parts.agent.config import MAX_CATCHUP, AgentConfig
 from swarmlink.scenario import Output
 
@@ -87,12 +90,14 @@ class Controller:
         self.n_units = len(cfg.assignment)
         self.form = Formation(
             list(cfg.areas), np.asarray(cfg.assignment), cfg.obstacles, ctl.freeze_alt_m,
-            ctl.switch_quorum,
+            ctl.switch_quorum, cfg.switch_by_s,
         )  # fmt: skip
         self.own: Fix | None = None
+        self.released_s: float | None = None  # the first own position: the unit's release
         self.peers: dict[int, Fix] = {}  # unit -> its vehicle's last GLOBAL_POSITION_INT heard
         self.peer_refs: dict[int, Fix] = {}  # unit -> its agent's last reference point heard
         self.peer_stage: dict[int, int] = {}
+        self.heard_at: dict[int, float] = {}  # unit -> when anything of it was last heard
         self.z_ref: complex | None = None
         self.v_ref = 0j
         self.landed = False
@@ -102,30 +107,53 @@ class Controller:
     def stage(self) -> int:
         return int(self.form.stage[self.cfg.unit])
 
+    @property
+    def switched_by(self) -> SwitchRule | None:
+        """The rule that moved this unit to stage 2 (None: not switched, or never in stage 1)."""
+        return self.form.switched_by.get(self.cfg.unit)
+
     def own_position(self, pos: GlobalPosition, now_s: float) -> None:
         self.own = Fix.of_position(pos, now_s)
+        if self.released_s is None:
+            self.released_s = now_s
 
     def peer_position(self, unit: int, pos: GlobalPosition, now_s: float) -> None:
         self.peers[unit] = Fix.of_position(pos, now_s)
+        self.heard_at[unit] = now_s
 
     def peer_reference(self, unit: int, target: PositionTarget, now_s: float) -> None:
         self.peer_refs[unit] = Fix.of_reference(target, now_s)
+        self.heard_at[unit] = now_s
 
-    def peer_said_stage(self, unit: int, stage: int) -> None:
+    def peer_said_stage(self, unit: int, stage: int, now_s: float) -> None:
         self.peer_stage[unit] = max(stage, self.peer_stage.get(unit, Stage.COHESIVE))
+        self.heard_at[unit] = now_s
 
     def visible(self, now_s: float) -> dict[int, Fix]:
-        """Peers to reckon with now: each one's reference point if its agent was heard lately,
-        else its vehicle's position; never a landed one."""
-        limit = self.cfg.controller.peer_age_limit_s
+        """Peers to reckon with now: each one's reference point if its agent was heard within
+        ``peer_age_limit_s``, else its vehicle's position; a peer silent for longer is held, by
+        its last reference point (its last position if it never sent one), until ``peer_hold_s``;
+        never a landed one."""
+        ctl = self.cfg.controller
         out: dict[int, Fix] = {}
         for j in sorted(set(self.peers) | set(self.peer_refs)):
-            for f in (self.peer_refs.get(j), self.peers.get(j)):
-                if f is not None and now_s - f.t_rx_s <= limit:
-                    if f.alt_m > LANDED_ALT_M:
-                        out[j] = f
-                    break
+            fixes = (self.peer_refs.get(j), self.peers.get(j))
+            chosen = next((f for limit in (ctl.peer_age_limit_s, ctl.peer_hold_s) for f in fixes
+                           if f is not None and now_s - f.t_rx_s <= limit), None)
+            if chosen is not None and chosen.alt_m > LANDED_ALT_M:
+                out[j] = chosen
         return out
+
+    def heard(self, now_s: float) -> int:
+        """Peers heard (anything: position, reference, stage; landed or not) within
+        ``peer_age_limit_s``: the network, where :meth:`visible` is the formation."""
+        limit = self.cfg.controller.peer_age_limit_s
+        return sum(int(now_s - t <= limit) for t in self.heard_at.values())
+
+    def network_lost(self, now_s: float) -> bool:
+        """No peer heard for ``peer_age_limit_s`` by a unit that had heard one (docs/theory.md
+        §17): the swarm network is gone for it, not a peer."""
+        return self.n_units > 1 and bool(self.heard_at) and self.heard(now_s) == 0
 
     def local(self, fixes: list[Fix]) -> np.ndarray:
         """Local positions of several fixes in one call (the laws' complex metres)."""
@@ -153,12 +181,37 @@ class Controller:
             self._last_step_s = None  # the reference stops; it does not catch up afterwards
         else:
             peer_z = {j: (zj, f.alt_m) for (j, f), zj in zip(visible.items(), zs[1:], strict=True)}
-            self._step_reference(peer_z, self.reference_dt(now_s))
+            dt = self.reference_dt(now_s)
+            if not self.network_lost(now_s):
+                self._step_reference(peer_z, dt, now_s)
+            elif self._inside_own_area(self.z_ref):
+                self._hold_formation(peer_z, now_s)
+            else:  # lost outside its area: alone, attraction brings it in; then it holds
+                self._step_reference({}, dt, now_s)
             kind = SetpointKind(ctl.output)
             target = self._setpoint(own, own_z)
         record = TickRecord(now_s, own_z, own.alt_m, own.v, self.z_ref, self.v_ref, self.stage,
-                            kind, len(visible))
+                            kind, len(visible), self.heard(now_s), str(self.switched_by or ""))
         return Decision(kind, target, self.stage != stage_before, own_z, record)
+
+    def _inside_own_area(self, z: complex) -> bool:
+        contour = self.cfg.areas[self.cfg.assignment[self.cfg.unit]].contour
+        return bool(contour.winding_number([z])[0])
+
+    def _hold_formation(self, peer_z: dict[int, tuple[complex, float]], now_s: float) -> None:
+        """The network is lost and the reference is inside its area: it stops where it is, so the
+        formation built so far is what lands (docs/theory.md §17); alone, the law would pull it to
+        the centre, onto every other unit doing the same. The stage latch still runs, on what the
+        unit holds, so the fallback switch and the freeze come as they would."""
+        self.v_ref = 0j
+        z, alt, _, mask = self._arrays(peer_z)
+        n = self.n_units
+        self.form.update_stage(z, alt, np.broadcast_to(z, (n, n)).copy(),
+                               np.broadcast_to(mask, (n, n)).copy(), [self.cfg.unit],
+                               self._since_release(now_s))
+
+    def _since_release(self, now_s: float) -> float:
+        return now_s - (now_s if self.released_s is None else self.released_s)
 
     def reference_dt(self, now_s: float) -> float:
         """The sim time this reference step covers: the controller period, or the time since the
@@ -170,7 +223,12 @@ class Controller:
             return dt
         return min(max(now_s - last, 0.0), MAX_CATCHUP * dt)  # no floor: lateness is not time
 
-    def _step_reference(self, peer_z: dict[int, tuple[complex, float]], dt: float) -> None:
+    def _arrays(
+        self, peer_z: dict[int, tuple[complex, float]]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(z, alt, v, known mask) of the swarm as this unit knows it, its own row its reference;
+        the peers' stages as they said them, and a switch heard of latched (§9, rule 2: a unit of
+        its area that it heard say stage ≥ 2 has switched, whether or not it still counts it)."""
         n, i = self.n_units, self.cfg.unit
         assert self.own is not None and self.z_ref is not None
         z = np.zeros(n, np.complex128)
@@ -181,12 +239,26 @@ class Controller:
         z[i], alt[i] = self.z_ref, self.own.alt_m
         v = np.zeros(n, np.complex128)
         v[i] = self.v_ref
+        mine = self.cfg.assignment[i]
         for j, st in self.peer_stage.items():  # what the others said of their stage
             if self.form.stage[j] == Stage.COHESIVE:
                 self.form.stage[j] = st
+            if (st >= Stage.FORMATION and self.cfg.assignment[j] == mine
+                    and self.form.stage[i] == Stage.COHESIVE):
+                self.form.stage[i] = Stage.FORMATION
+                self.form.switched_by[i] = SwitchRule.HEARD
+        return z, alt, v, mask
+
+    def _step_reference(
+        self, peer_z: dict[int, tuple[complex, float]], dt: float, now_s: float
+    ) -> None:
+        n, i = self.n_units, self.cfg.unit
+        z, alt, v, mask = self._arrays(peer_z)
+        assert self.z_ref is not None
         u = self.form.control(
             z, v, alt_m=alt, known=np.broadcast_to(z, (n, n)).copy(),
             known_mask=np.broadcast_to(mask, (n, n)).copy(), rows=[i],
+            t_s=self._since_release(now_s),
         )[i]  # fmt: skip
         m = self.cfg.areas[self.cfg.assignment[i]].params.m
         _, vr = integrate(np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, dt)

@@ -75,7 +75,7 @@ class Agent:
             elif isinstance(ev, PeerReference):
                 c.peer_reference(ev.unit, ev.target, now_s)
             elif isinstance(ev, PeerStage):
-                c.peer_said_stage(ev.unit, ev.stage)
+                c.peer_said_stage(ev.unit, ev.stage, now_s)
 
     def tick(self, now_s: float) -> TickOutput:
         ep, c = self.endpoint, self.controller

@@ -93,12 +93,14 @@ def test_a_late_tick_moves_the_reference_by_the_sim_time_it_covers(position_data
 
 def test_peers_come_only_through_the_swarm_and_age_out(agent: Agent, position_datagram):
     agent.on_vehicle(position_datagram(1, -800, 0), 0.0)
-    agent.on_swarm(position_datagram(2, -800, 60), 0.0)
-    agent.on_swarm(position_datagram(3, -800, -60), 0.0)
-    assert agent.tick(0.1).record.peers_known == 2
+    assert agent.tick(0.1).record.peers_known == 0  # its own vehicle is no peer
+    agent.on_swarm(position_datagram(2, -800, 60), 0.2)
+    agent.on_swarm(position_datagram(3, -800, -60), 0.2)
+    assert agent.tick(0.3).record.peers_heard == 2
     agent.on_vehicle(position_datagram(1, -790, 0), 2.0)
     agent.on_swarm(position_datagram(2, -790, 60), 2.0)
-    assert agent.tick(3.5).record.peers_known == 1  # unit 3 unheard for 3.5 s > 3 s
+    # unit 3 unheard for 3.3 s > 3 s: no longer heard (it is held: tests/parts/agent/test_network.py)
+    assert agent.tick(3.5).record.peers_heard == 1
 
 
 def test_a_peer_counts_with_its_reference_point_when_its_agent_is_heard(
