@@ -64,6 +64,7 @@ class FastSwarm:
         self.hub = HubLoop(SwarmHub(HubConfig.from_scenario(scn)), net.transport(HUB),
                            wire.bus(receive=HUB_RECEIVES), self.clock)
         self.dead: set[int] = set()
+        self.network_dead = False
         for a in self.agents:  # t = 0: each agent's first heartbeat makes its vehicle stream to it
             a.poll()
 
@@ -85,12 +86,19 @@ class FastSwarm:
         for a in self.agents:
             a.poll()
         self.radio.poll()
-        self.hub.poll()
+        if not self.network_dead:
+            self.hub.poll()
 
     def kill(self, unit: int) -> None:
         """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""
         self.dead.add(unit)
         self.vehicles[unit].close()
+
+    def kill_network(self) -> None:
+        """The swarm network stops (a dead hub): what the agents send it vanishes from now on.
+        Its counters up to here stay readable."""
+        self.network_dead = True
+        self.hub.close()
 
     def run(self, progress: Callable[[float, int], None] | None = None) -> float:
         limit = self.scn.time_limit_s
@@ -109,7 +117,8 @@ class FastSwarm:
         for a in self.agents:
             a.close()
         self.radio.close()
-        self.hub.close()
+        if not self.network_dead:
+            self.hub.close()
         self.recorder.close()
 
 

@@ -19,7 +19,7 @@ from swarmlink.laws.formation import Stage
 from swarmlink.parts.agent.config import guarded_areas
 from swarmlink.reproduce.plots import draw_areas
 from swarmlink.run.recording import Recorder
-from swarmlink.run.scoring import KEEP_UP_RATIO
+from swarmlink.run.scoring import KEEP_UP_RATIO, network_summary
 from swarmlink.scenario import Scenario, TrackFormat
 
 OUTPUT_FILES = (
@@ -180,6 +180,15 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
         lines.append("  problems: none")
     for w in result.get("warnings", []):
         lines.append(f"  WARNING: {w}")
+    net = network_summary(result.get("events", []))
+    if net is not None:
+        again = ("every one heard it again" if net["restored"] == net["units"] else
+                 f"{net['restored']} heard it again" if net["restored"] else "none heard it again")
+        lines.append(
+            f"  WARNING: the swarm network was lost by {net['units']} of {scn.n_units} units, the "
+            f"first at t = {net['first_t_s']} s; {again} (they held the formation meanwhile; "
+            "outcome.json events)"
+        )
     lines += _sitl_lines(result.get("sitl"))
     return "\n".join(lines)
 

@@ -12,13 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from swarmlink.adapters.contracts import HubCounters
+from swarmlink.adapters.contracts import HubCounters, TickRecord
 from swarmlink.laws import metrics
 from swarmlink.parts.agent.controller import LANDED_ALT_M
 from swarmlink.parts.radio.host import RADIO_PERIOD_S
 from swarmlink.run.recording import Recorder
 from swarmlink.scenario import Scenario
-from swarmlink.scenario.descent import release_altitude_bound_m
+from swarmlink.scenario.descent import release_altitude_bound_m, switch_by_s
 
 
 def _versions() -> dict[str, str]:
@@ -48,6 +48,7 @@ def outcome(
     interrupted: str | None = None,
     warnings: Sequence[str] = (),
     rejected: dict[str, dict[str, int] | None] | None = None,
+    events: Sequence[dict[str, Any]] = (),
 ) -> dict[str, Any]:
     """The scored run. ``hub``: the swarm network's counters (None: its process died unrecorded,
     so delivery is unknown). ``interrupted`` (the signal's name, SIGINT for Ctrl-C): the run
@@ -55,8 +56,11 @@ def outcome(
     touchdown and count as lost; the outcome says so with ``interrupted_at_s`` and
     ``interrupted_by``. ``warnings``: what the preflight said of the scenario. ``rejected``: what each
 kind of process refused (bad bytes, forged senders, foreign clock steps), by kind, summed over
-units; None for a process whose counters are missing."""
+units; None for a process whose counters are missing. ``events``: what happened to the processes
+(sitl mode's children), merged by time with the network events read off the tracks."""
     units, deployed = _units(scn, rec, lost)
+    for entry, switch in zip(units, stage_switches(rec), strict=True):
+        entry["stage_switch"] = switch
     m: dict[str, Any] = {"units_deployed": len(deployed), "units_lost": len(lost)}
     # of every unit released: a lost unit, or one without a touchdown, is not inside
     m["inside_fraction"] = _r(float(np.mean([u["inside"] for u in units])) if units else 0.0)
@@ -66,6 +70,7 @@ units; None for a process whose counters are missing."""
     switch = _stage_switch(rec, scn)
     m["stage_switch_t_s"], m["stage_switch_alt_m"] = _r(switch[0], 3), _r(switch[1], 3)
     m["release_altitude_bound_m"] = _r(release_altitude_bound_m(scn), 3)
+    m["switch_by_s"] = _r(switch_by_s(scn), 3)  # the fallback switch's time (null: none)
     m["duration_s"] = _r(duration_s, 3)
     hub_known = hub is not None
     if hub is None:  # its process died unrecorded: no counts, a delivery ratio of null
@@ -78,6 +83,7 @@ units; None for a process whose counters are missing."""
         "scenario": scn.to_dict(), "units": units, "metrics": m, "versions": _versions()
     }
     result["air_conflicts"] = conflicts
+    result["events"] = merge_events(network_events(scn, rec), events)
     result["warnings"] = list(warnings)
     result["rejected"] = dict(rejected or {})
     if interrupted:
@@ -256,6 +262,75 @@ def _stage_switch(rec: Recorder, scn: Scenario) -> tuple[float, float]:
     return t, float(np.mean(alts)) if alts else math.nan
 
 
+
+
+def network_events(scn: Scenario, rec: Recorder) -> list[dict[str, Any]]:
+    """Per unit, ``network_lost`` when, airborne and having heard peers, it heard none for longer
+    than ``peer_age_limit_s`` (a tick with ``peers_heard`` 0: the tick its agent began to hold the
+    formation, docs/theory.md §17), and ``network_restored`` at the first tick it heard one again.
+    Sim seconds, units 1-based. None for a swarm of one."""
+    if scn.n_units < 2:
+        return []
+    by_unit: dict[int, list[TickRecord]] = {}
+    for k, r in rec.tracks:
+        by_unit.setdefault(k, []).append(r)
+    out: list[dict[str, Any]] = []
+    for k, rows in sorted(by_unit.items()):
+        w = rec.watch[k]
+        down_at = w.touchdown_t_s if w.touchdown is not None else math.inf
+        heard_before = lost = False
+        for r in sorted(rows, key=lambda r: r.t_s):
+            if r.t_s >= down_at:
+                break
+            if r.alt_m <= LANDED_ALT_M:
+                continue
+            if not lost and heard_before and r.peers_heard == 0:
+                lost = True
+                out.append({"t_s": round(r.t_s, 3), "unit": k + 1, "event": "network_lost"})
+            elif lost and r.peers_heard > 0:
+                lost = False
+                out.append({"t_s": round(r.t_s, 3), "unit": k + 1, "event": "network_restored"})
+            heard_before = heard_before or r.peers_heard > 0
+    return out
+
+
+def merge_events(
+    network: list[dict[str, Any]], processes: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """Every event by time, each with ``t_s``, ``unit`` and ``event``: a process event (``sitl-3``
+    died) names the unit its process serves, None for the swarm-wide ones (hub, bus, radio host)."""
+    def unit_of(process: str) -> int | None:
+        kind, _, n = process.rpartition("-")
+        return int(n) if kind in ("sitl", "agent") and n.isdigit() else None
+
+    procs = [{**e, "unit": unit_of(str(e.get("process", "")))} for e in processes]
+    return sorted([*procs, *network], key=lambda e: e["t_s"])
+
+
+def network_summary(events: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    """How many units lost the swarm network, when the first did, and how many heard it again
+    (their last network event a restore); None if none lost it."""
+    last: dict[int, str] = {}
+    first = math.inf
+    for e in events:
+        if e["event"] == "network_lost":
+            first = min(first, e["t_s"])
+        if e["event"] in ("network_lost", "network_restored"):
+            last[e["unit"]] = e["event"]
+    if not last:
+        return None
+    restored = sum(v == "network_restored" for v in last.values())
+    return {"units": len(last), "first_t_s": first, "restored": restored}
+
+
+def stage_switches(rec: Recorder) -> list[dict[str, Any] | None]:
+    """Per unit, when its agent switched to stage 2 and by which rule (docs/theory.md §9: evidence,
+    heard, fallback); None for a unit that never switched."""
+    out: list[dict[str, Any] | None] = [None] * rec.n
+    for k, r in sorted(rec.tracks, key=lambda kr: kr[1].t_s):
+        if r.switched_by and out[k] is None:
+            out[k] = {"t_s": round(r.t_s, 3), "by": r.switched_by}
+    return out
 
 
 def sum_counts(counts: Iterable[dict[str, int] | None]) -> dict[str, int] | None:

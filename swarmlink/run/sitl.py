@@ -180,8 +180,7 @@ def _score(
         "radio": None if radio is None else radio.rejected,
     }
     result = outcome(scn, rec, hub, flight.t_s, lost_units(rec, flight.dead), interrupted,
-                     warnings, rejected)
-    result["events"] = sup.events
+                     warnings, rejected, sup.events)
     rtf = [w.real_time_factor for w in rec.watch if np.isfinite(w.real_time_factor)]
     result["sitl"] = {
         "speedup": scn.speedup,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from swarmlink import scenario
-from swarmlink.adapters.contracts import SetpointKind, TickRecord
+from swarmlink.adapters.contracts import HubCounters, SetpointKind, TickRecord
 from swarmlink.run.fast import run_fast
 from swarmlink.run.outputs import summary
 from swarmlink.run.recording import Recorder
@@ -119,3 +119,36 @@ def test_automatic_weights_keep_every_touchdown_d0_out_of_an_obstacle(tmp_path):
     assert "landed_in_obstacle" not in _kinds(result)
     # without emptying its surroundings: as close to the Lloyd placement as the plain field's 1.03
     assert result["metrics"]["cvt_ratio"] <= 1.1, result["metrics"]["cvt_ratio"]
+
+
+def _heard(rec: Recorder, k: int, t_s: float, heard: int, alt_m: float = 100.0,
+           switched_by: str = "") -> None:
+    z = complex(100 * k, 0)  # units 100 m apart: no conflict in the air
+    rec.tracks.append((k, TickRecord(t_s, z, alt_m, 0j, z, 0j, 1 + bool(switched_by),
+                                     SetpointKind.POSITION, heard, heard, switched_by)))
+
+
+def test_network_loss_is_an_event_and_a_warning_not_a_problem(tmp_path):
+    """A swarm that lost its network and still landed inside and apart did not fail: the outcome
+    lists the events with their times and the summary warns (README: "problems")."""
+    scn = scenario.loads(DEFAULT.replace("units = 12", "units = 3"), "net.toml")
+    rec = _landed(scn, tmp_path, {0: -100 + 0j, 1: 0j, 2: 100 + 0j}, t_s=100.0)
+    for step in range(900):
+        t = step / 10.0
+        _heard(rec, 0, t, 2 if t < 40.0 or t >= 60.0 else 0, switched_by="evidence" * (t >= 30))
+        _heard(rec, 1, t, 2 if t < 40.0 else 0)  # never heard it again
+        _heard(rec, 2, t, 0)  # never heard anyone: alone from the start, nothing lost
+    _heard(rec, 1, 120.0, 0, alt_m=0.0)  # after its touchdown: not counted
+    result = outcome(scn, rec, HubCounters(np.ones((3, 3), int), np.zeros((3, 3), int)), 130.0, [],
+                     events=[{"t_s": 50.0, "process": "hub", "event": "died", "exit_code": -9},
+                             {"t_s": 70.0, "process": "sitl-3", "event": "killed"}])
+    net = [(e["t_s"], e["unit"], e["event"]) for e in result["events"]]
+    assert net == [(40.0, 1, "network_lost"), (40.0, 2, "network_lost"), (50.0, None, "died"),
+                   (60.0, 1, "network_restored"), (70.0, 3, "killed")]
+    assert "network_lost" not in {p["problem"] for p in result["problems"]}
+    assert result["problems"] == [] and result["metrics"]["inside_fraction"] == 1.0
+    assert result["units"][0]["stage_switch"] == {"t_s": 30.0, "by": "evidence"}
+    assert result["units"][1]["stage_switch"] is None
+    text = summary(scn, result, tmp_path, "fast")
+    assert ("WARNING: the swarm network was lost by 2 of 3 units, the first at t = 40.0 s; 1 heard "
+            "it again") in text and "problems: none" in text

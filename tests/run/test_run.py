@@ -42,6 +42,10 @@ def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
     assert m["min_air_separation_m"] >= scn.controller.d_0_m and result["problems"] == []
     top = scn.release_altitudes_m().max()
     assert m["stage_switch_alt_m"] is not None and 0 < m["stage_switch_alt_m"] < top
+    # the network held up: no unit went without hearing a peer, so no event; none needed the
+    # fallback switch either
+    assert result["events"] == []
+    assert {u["stage_switch"]["by"] for u in result["units"]} <= {"evidence", "heard"}
     assert 0 < m["packet_delivery_ratio"] <= 1 and m["radio_energy_mJ"] > 0
     saved = json.loads((out / "outcome.json").read_text())
     assert saved["metrics"] == m and saved["scenario"]["name"] == "default"
@@ -141,6 +145,37 @@ def test_a_lost_vehicle_is_recorded_and_the_others_land_inside(tmp_path: Path, s
     # the lost unit is not inside: 4 of 5, and the outcome names it
     assert result["metrics"]["units_deployed"] == 4 and result["metrics"]["inside_fraction"] == 0.8
     assert [(p["problem"], p["units"]) for p in result["problems"]] == [("units_lost", [3])]
+
+
+def test_the_swarm_network_dies_mid_flight_and_the_formation_still_lands_apart(
+    tmp_path: Path, small_scenario
+):
+    """The hub stops relaying 40 s after release, in stage 1: each agent holds its reference
+    inside the area (or steps in, then holds). Alone, each used to run to the centre and the five
+    landed 0.14 m apart with inside_fraction 1.0 and nothing said (docs/theory.md §17)."""
+    scn = small_scenario()
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec)
+    while swarm.t_s < 40.0:
+        swarm.step()
+    swarm.kill_network()
+    duration = swarm.run()
+    swarm.close()
+    rec.close()
+    result = outcome(scn, rec, swarm.hub.counters(), duration, lost_units(rec, swarm.dead))
+    m = result["metrics"]
+    assert m["inside_fraction"] == 1.0 and m["units_lost"] == 0
+    assert m["min_separation_m"] >= scn.controller.d_0_m, m["min_separation_m"]  # measured 34 m
+    lost = [e for e in result["events"] if e["event"] == "network_lost"]
+    assert sorted(e["unit"] for e in lost) == [1, 2, 3, 4, 5]
+    assert all(40.0 < e["t_s"] <= 40.0 + scn.controller.peer_age_limit_s + 0.5 for e in lost)
+    assert not [e for e in result["events"] if e["event"] == "network_restored"]
+    # stage 1 never ended by evidence: the fallback switched every unit, at switch_by_s
+    assert {u["stage_switch"]["by"] for u in result["units"]} == {"fallback"}
+    assert m["stage_switch_t_s"] == pytest.approx(m["switch_by_s"], abs=0.1)
+    assert result["problems"] == []  # landed inside and apart: a warning, not a failure
+    assert "WARNING: the swarm network was lost by 5 of 5 units" in summary(scn, result, tmp_path,
+                                                                            "fast")
 
 
 def test_check_and_run_reject_a_bad_scenario(tmp_path: Path, scenario_text):
