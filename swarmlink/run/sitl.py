@@ -32,6 +32,7 @@ from swarmlink.adapters.contracts import (
 from swarmlink.adapters.mavlink.codec import SIGNING_ENV, Encoder, signing_for
 from swarmlink.adapters.mavlink.messages import sim_step
 from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.errors import ParameterError
 from swarmlink.parts.clock import WallClock
 from swarmlink.run import build
 from swarmlink.run.children import Supervisor
@@ -55,11 +56,16 @@ class Flight:
     rec: Recorder
     listener: UdpTransport
     sitl_port: dict[int, int]  # unit -> its SITL's UDP port
-    kill_at: dict[int, float] = field(default_factory=dict)  # unit -> sim s to kill its SITL
+    kill_at: dict[str, float] = field(default_factory=dict)  # child's name -> sim s to SIGKILL it
     dead: set[int] = field(default_factory=set)
     t_s: float = 0.0
 
     def __post_init__(self) -> None:
+        names = [c.name for c in self.sup.children]
+        unknown = sorted(set(self.kill_at) - set(names))
+        if unknown:
+            raise ParameterError(f"kill_at: no child named {', '.join(unknown)}; the run's "
+                                 f"children are {', '.join(names)}")
         self.clock = WallClock(self.scn.speedup)  # starts now: the release
         self.stream = StreamRecorder(
             self.rec, self.listener, {("127.0.0.1", p): k for k, p in self.sitl_port.items()},
@@ -88,11 +94,11 @@ class Flight:
                 self.listener.send(self._enc.pack(sim_step(t_s, k + 1)), ("127.0.0.1", port))
 
     def _faults(self) -> None:
-        for unit, t_kill in list(self.kill_at.items()):
+        for name, t_kill in list(self.kill_at.items()):
             if self.t_s >= t_kill:
-                self.sup.child(f"sitl-{unit + 1}").proc.kill()
-                self.sup.record(self.t_s, f"sitl-{unit + 1}", "killed")
-                del self.kill_at[unit]
+                self.sup.child(name).proc.kill()
+                self.sup.record(self.t_s, name, "killed")
+                del self.kill_at[name]
         for c in self.sup.check(self.t_s):
             if c.name.startswith("sitl-"):
                 self.dead.add(int(c.name.split("-")[1]) - 1)
@@ -126,12 +132,14 @@ def run_sitl(
     scn: Scenario,
     out_dir: Path,
     progress: bool = True,
-    kill_sitl_at: dict[int, float] | None = None,
+    kill_at: dict[str, float] | None = None,
     warnings: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """Run ``scn`` as real processes. ``kill_sitl_at`` {unit: sim s} kills those SITLs mid-run
-    (fault injection for tests and drills). Ctrl-C during start-up re-raises (nothing flew);
-    during the flight it stops the children, then scores and writes what was recorded."""
+    """Run ``scn`` as real processes. ``kill_at`` {child: sim s} SIGKILLs those children mid-run
+    (fault injection for tests and drills), by the names ``outcome.json`` ``events`` gives them:
+    ``canbus``, ``hub``, ``radiohost``, ``sitl-N``, ``agent-N`` (N = unit id, from 1). Ctrl-C
+    during start-up re-raises (nothing flew); during the flight it stops the children, then
+    scores and writes what was recorded."""
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     key = scn.mavlink.signing_key  # to the children in their environment, never on a command line
     env = {**os.environ, SIGNING_ENV: key} if key and SIGNING_ENV not in os.environ else None
@@ -143,7 +151,7 @@ def run_sitl(
     interrupted: str | None = None
     try:
         ports = _start(scn, out_dir, sup, listener)
-        flight = Flight(scn, sup, rec, listener, ports, dict(kill_sitl_at or {}))
+        flight = Flight(scn, sup, rec, listener, ports, dict(kill_at or {}))
         flight.fly(bar)
     except KeyboardInterrupt as stop:
         if flight is None:

@@ -308,12 +308,40 @@ def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
     scn_file = tmp_path / "small.toml"
     scn_file.write_text(scenario_text(alt_m="80.0", units="4", freeze_alt_m="15.0", speedup="4.0"))
     scn = scenario.load(scn_file)
-    result = run_sitl(scn, tmp_path / "run", progress=False, kill_sitl_at={1: 20.0})
+    result = run_sitl(scn, tmp_path / "run", progress=False, kill_at={"sitl-2": 20.0})
     assert [u["lost"] for u in result["units"]] == [False, True, False, False]
     assert all(u["inside"] for u in result["units"] if not u["lost"])
     assert result["metrics"]["inside_fraction"] == 0.75  # the lost unit is not inside
     assert any(e["process"] == "sitl-2" and e["event"] == "killed" for e in result["events"])
     assert any(e["process"] == "sitl-2" and e["event"] == "died" for e in result["events"])
+    assert {e["unit"] for e in result["events"] if e.get("process") == "sitl-2"} == {2}
+
+
+#: six units released at 120–195 m (15 m layers), a freeze at 15 m: a short flight (~210 sim s)
+#: that still crosses stage 1 into the area
+SITL_SHORT = {"units": "6", "freeze_alt_m": "15.0", "speedup": "4.0"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("child", ["hub", "radiohost", "canbus"])
+def test_sitl_mode_survives_the_swarm_network_dying(tmp_path: Path, scenario_text, child: str):
+    """SIGKILL of the hub, of the radio host or of the CAN bus server 40 s into the flight: no
+    peer is heard any more (a dead radio layer ages every link out at the hub), each agent holds
+    its reference inside the area, and the swarm lands inside and apart, the loss on record."""
+    scn_file = tmp_path / "short.toml"
+    scn_file.write_text(scenario_text(**SITL_SHORT).replace("alt_m = 260.0", "alt_m = 120.0"))
+    scn = scenario.load(scn_file)
+    assert scn.units.alt_m == 120.0
+    result = run_sitl(scn, tmp_path / "run", progress=False, kill_at={child: 40.0})
+    m = result["metrics"]
+    assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0
+    assert m["min_separation_m"] >= scn.controller.d_0_m, m["min_separation_m"]
+    events = result["events"]
+    assert any(e.get("process") == child and e["event"] == "killed" and e["unit"] is None
+               for e in events)
+    lost = {e["unit"] for e in events if e["event"] == "network_lost"}
+    assert lost == set(range(1, 7)), events
+    assert all(e["t_s"] > 40.0 for e in events if e["event"] == "network_lost")
 
 
 
