@@ -221,6 +221,7 @@ _TEXT_COLUMNS = ("setpoint", "switched_by")
 #: ``tracks.csv`` (and ``tracks.parquet``): every unit's ticks, sorted by time then unit
 TRACK_COLUMNS = (
     "t", "unit", "lat", "lon", "alt", "x", "y", "vx", "vy", "stage", "setpoint", "ref_x", "ref_y",
+    "peers_known", "peers_heard",
 )  # fmt: skip
 
 

@@ -64,7 +64,7 @@ def write_tracks(scn: Scenario, rec: Recorder, out_dir: Path) -> Path:
             [round(r.t_s, 3), k + 1, round(float(lat[n]), 7), round(float(lon[n]), 7),
              round(r.alt_m, 2), round(r.z.real, 2), round(r.z.imag, 2), round(r.v.real, 2),
              round(r.v.imag, 2), int(r.stage), str(r.setpoint), round(r.z_ref.real, 2),
-             round(r.z_ref.imag, 2)]
+             round(r.z_ref.imag, 2), r.peers_known, r.peers_heard]
             for n, (k, r) in enumerate(rows)
         ]  # fmt: skip
     if scn.outputs.tracks == TrackFormat.PARQUET:

@@ -82,7 +82,7 @@ def test_can_log_decodes_with_cantools(default_run):
 def test_tracks_csv_has_the_documented_columns(default_run):
     out, _ = default_run
     header = (out / "tracks.csv").read_text().splitlines()[0]
-    assert header == "t,unit,lat,lon,alt,x,y,vx,vy,stage,setpoint,ref_x,ref_y"
+    assert header == "t,unit,lat,lon,alt,x,y,vx,vy,stage,setpoint,ref_x,ref_y,peers_known,peers_heard"
     assert (out / "plot.png").stat().st_size > 20_000
 
 
