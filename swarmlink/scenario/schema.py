@@ -89,7 +89,7 @@ class ControllerSpec:
     d_0_m: float  # operational diameter (4.4.1)
     d_c_m: float  # sensing/communication range for F_M (4.4.8); inf for none
     peer_age_limit_s: float
-    peer_hold_s: float  # a peer silent for longer than peer_age_limit_s counts, held, this long
+    peer_hold_s: float  # a peer silent past peer_age_limit_s counts for the switch this long
     own_stale_s: float
     failsafe_s: float
     freeze_alt_m: float | None  # None: no freeze stage (§4.4.2)

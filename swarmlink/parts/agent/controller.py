@@ -15,7 +15,8 @@ speed capped at ``ref_speed_max_m_s`` so the glider can follow), and says what t
 A peer counts with its reference point when its agent was heard within ``peer_age_limit_s``, else
 with its vehicle's position (a vehicle without an agent still repels), and not at all once below
 ``LANDED_ALT_M``. A peer silent for longer is *held*: its last reference point (or position) counts
-until ``peer_hold_s``, so a flickering link neither drops it from F_M nor from the switch quorum.
+for the stage switch until ``peer_hold_s``, so a flickering link does not drop it from the quorum;
+F_M keeps to the peers heard within ``peer_age_limit_s`` (a held point may be seconds stale).
 When no peer at all has been heard for ``peer_age_limit_s`` the network is lost: the reference
 holds where it is, inside its area, until peers are heard again (docs/theory.md §17). Own position
 older than ``own_stale_s``: hold (the reference stops, the last setpoint is repeated); older than
@@ -45,6 +46,8 @@ GLIDE_PITCH_DEG = -4.0  # attitude mode: nominal glide pitch; the SITL clamps it
 BANK_MAX_DEG = 30.0  # attitude mode: commanded bank limit
 BANK_PER_RAD = 40.0  # attitude mode: degrees of bank per radian of course error
 LANDED_ALT_M = 0.5  # a peer this close to the ground has landed: not a formation member any more
+#: a peer as the controller counts it: local position, height, heard within peer_age_limit_s
+PeerPoint = tuple[complex, float, bool]
 
 
 @dataclass
@@ -180,7 +183,9 @@ class Controller:
             kind = SetpointKind.HOLD
             self._last_step_s = None  # the reference stops; it does not catch up afterwards
         else:
-            peer_z = {j: (zj, f.alt_m) for (j, f), zj in zip(visible.items(), zs[1:], strict=True)}
+            fresh = now_s - ctl.peer_age_limit_s
+            peer_z = {j: (zj, f.alt_m, f.t_rx_s >= fresh)
+                      for (j, f), zj in zip(visible.items(), zs[1:], strict=True)}
             dt = self.reference_dt(now_s)
             if not self.network_lost(now_s):
                 self._step_reference(peer_z, dt, now_s)
@@ -198,16 +203,21 @@ class Controller:
         contour = self.cfg.areas[self.cfg.assignment[self.cfg.unit]].contour
         return bool(contour.winding_number([z])[0])
 
-    def _hold_formation(self, peer_z: dict[int, tuple[complex, float]], now_s: float) -> None:
+    def _hold_formation(self, peer_z: dict[int, PeerPoint], now_s: float) -> None:
         """The network is lost and the reference is inside its area: it stops where it is, so the
         formation built so far is what lands (docs/theory.md §17); alone, the law would pull it to
         the centre, onto every other unit doing the same. The stage latch still runs, on what the
         unit holds, so the fallback switch and the freeze come as they would."""
         self.v_ref = 0j
-        z, alt, _, mask = self._arrays(peer_z)
+        z, alt, _, known, _ = self._arrays(peer_z)
+        self._update_stage(z, alt, known, now_s)
+
+    def _update_stage(self, z: np.ndarray, alt: np.ndarray, known: np.ndarray,
+                      now_s: float) -> None:
+        """The stage latch for this unit on every peer it knows, held ones included (§9.1)."""
         n = self.n_units
         self.form.update_stage(z, alt, np.broadcast_to(z, (n, n)).copy(),
-                               np.broadcast_to(mask, (n, n)).copy(), [self.cfg.unit],
+                               np.broadcast_to(known, (n, n)).copy(), [self.cfg.unit],
                                self._since_release(now_s))
 
     def _since_release(self, now_s: float) -> float:
@@ -224,18 +234,21 @@ class Controller:
         return min(max(now_s - last, 0.0), MAX_CATCHUP * dt)  # no floor: lateness is not time
 
     def _arrays(
-        self, peer_z: dict[int, tuple[complex, float]]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(z, alt, v, known mask) of the swarm as this unit knows it, its own row its reference;
-        the peers' stages as they said them, and a switch heard of latched (§9, rule 2: a unit of
-        its area that it heard say stage ≥ 2 has switched, whether or not it still counts it)."""
+        self, peer_z: dict[int, PeerPoint]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(z, alt, v, known, heard) of the swarm as this unit knows it, its own row its
+        reference; ``known`` masks every peer counted, ``heard`` those heard within
+        ``peer_age_limit_s``. The peers' stages as they said them, and a switch heard of latched
+        (§9, rule 2: a unit of its area that it heard say stage ≥ 2 has switched, whether or not
+        it still counts it)."""
         n, i = self.n_units, self.cfg.unit
         assert self.own is not None and self.z_ref is not None
         z = np.zeros(n, np.complex128)
         alt = np.full(n, np.inf)
-        mask = np.zeros(n, bool)
-        for j, (zj, alt_j) in peer_z.items():
-            z[j], alt[j], mask[j] = zj, alt_j, True
+        known = np.zeros(n, bool)
+        heard = np.zeros(n, bool)
+        for j, (zj, alt_j, fresh) in peer_z.items():
+            z[j], alt[j], known[j], heard[j] = zj, alt_j, True, fresh
         z[i], alt[i] = self.z_ref, self.own.alt_m
         v = np.zeros(n, np.complex128)
         v[i] = self.v_ref
@@ -247,18 +260,20 @@ class Controller:
                     and self.form.stage[i] == Stage.COHESIVE):
                 self.form.stage[i] = Stage.FORMATION
                 self.form.switched_by[i] = SwitchRule.HEARD
-        return z, alt, v, mask
+        return z, alt, v, known, heard
 
-    def _step_reference(
-        self, peer_z: dict[int, tuple[complex, float]], dt: float, now_s: float
-    ) -> None:
+    def _step_reference(self, peer_z: dict[int, PeerPoint], dt: float, now_s: float) -> None:
+        """One step of m z̈ = u for the reference. The stage latch judges every peer it knows,
+        held ones at their last points (§9.1); F_M only those heard within peer_age_limit_s: a
+        held point may be seconds stale, and repelling from where a neighbour was put units of
+        the 34-unit gallery run closer than d_0 on the ground (docs/theory.md §17)."""
         n, i = self.n_units, self.cfg.unit
-        z, alt, v, mask = self._arrays(peer_z)
+        z, alt, v, known, heard = self._arrays(peer_z)
         assert self.z_ref is not None
+        self._update_stage(z, alt, known, now_s)
         u = self.form.control(
             z, v, alt_m=alt, known=np.broadcast_to(z, (n, n)).copy(),
-            known_mask=np.broadcast_to(mask, (n, n)).copy(), rows=[i],
-            t_s=self._since_release(now_s),
+            known_mask=np.broadcast_to(heard, (n, n)).copy(), rows=[i], update=False,
         )[i]  # fmt: skip
         m = self.cfg.areas[self.cfg.assignment[i]].params.m
         _, vr = integrate(np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, dt)

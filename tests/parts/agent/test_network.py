@@ -165,3 +165,17 @@ def test_the_agents_switch_by_time_is_the_scenarios(small_scenario):
     assert AgentConfig.from_scenario(given, 0).switch_by_s == 42.0
     off = small_scenario(switch_by_s="inf")
     assert AgentConfig.from_scenario(off, 0).switch_by_s == math.inf
+
+
+def test_a_held_peer_counts_for_the_switch_but_does_not_repel(position_datagram):
+    """F_M keeps to the peers heard within peer_age_limit_s: a held point is where a neighbour
+    was, seconds ago (docs/theory.md §17). Unit 2, 20 m off and silent for 5 s, is counted by
+    ``with_held`` and not by ``without``; their references still take the same step."""
+    with_held, without = Agent(CFG), Agent(CFG)
+    with_held.on_swarm(position_datagram(2, -800, 20), 0.0)
+    for ag in (with_held, without):
+        ag.on_vehicle(position_datagram(1, -800, 0, t_ms=5000), 5.0)
+        ag.on_swarm(position_datagram(3, -800, -300), 5.0)  # heard now: the network is up
+    a, b = with_held.tick(5.05).record, without.tick(5.05).record
+    assert (a.peers_known, a.peers_heard, b.peers_known, b.peers_heard) == (2, 1, 1, 1)
+    assert a.z_ref == b.z_ref and a.v_ref == b.v_ref and a.v_ref != 0j
