@@ -11,8 +11,9 @@ aircraft, the guard inset) is checked by ``swarmlink.run.preflight``, which ``sw
 
 Modules: ``values`` (strict reading of one table), ``shapes`` (area and obstacle sources, the files
 read), ``schema`` (the dataclasses and what they derive), ``reader`` (the file), ``check`` (the
-summary ``swarmlink check`` prints), and
-``args`` (the scenario on a part's command line).
+summary ``swarmlink check`` prints), ``args`` (the scenario on a part's command line), and
+``descent`` (what the gliders' descent allows: sink rate, release-altitude bound, the fallback
+switch time, for the orchestrator and the agents alike).
 """
 
 from swarmlink.errors import ScenarioError
