@@ -188,7 +188,7 @@ class Formation:
         alt_m: np.ndarray | None = None,
         known: np.ndarray | None = None,
         known_mask: np.ndarray | None = None,
-        rows: np.ndarray | None = None,
+        rows: npt.ArrayLike | None = None,
         t_s: float | None = None,
     ) -> None:
         """Latch stage 1 → 2 and enter freeze; with ``rows``, decide only for those units (an agent

@@ -59,8 +59,8 @@ kind of process refused (bad bytes, forged senders, foreign clock steps), by kin
 units; None for a process whose counters are missing. ``events``: what happened to the processes
 (sitl mode's children), merged by time with the network events read off the tracks."""
     units, deployed = _units(scn, rec, lost)
-    for entry, switch in zip(units, stage_switches(rec), strict=True):
-        entry["stage_switch"] = switch
+    for entry, switched in zip(units, stage_switches(rec), strict=True):
+        entry["stage_switch"] = switched
     m: dict[str, Any] = {"units_deployed": len(deployed), "units_lost": len(lost)}
     # of every unit released: a lost unit, or one without a touchdown, is not inside
     m["inside_fraction"] = _r(float(np.mean([u["inside"] for u in units])) if units else 0.0)
@@ -268,7 +268,7 @@ def network_events(scn: Scenario, rec: Recorder) -> list[dict[str, Any]]:
     """Per unit, ``network_lost`` when, airborne and having heard peers, it heard none for longer
     than ``peer_age_limit_s`` (a tick with ``peers_heard`` 0: the tick its agent began to hold the
     formation, docs/theory.md §17), and ``network_restored`` at the first tick it heard one again.
-    Sim seconds, units 1-based. None for a swarm of one."""
+    Sim seconds, units 1-based; none for a swarm of one."""
     if scn.n_units < 2:
         return []
     by_unit: dict[int, list[TickRecord]] = {}
