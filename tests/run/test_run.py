@@ -42,6 +42,10 @@ def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
     assert m["min_air_separation_m"] >= scn.controller.d_0_m and result["problems"] == []
     top = scn.release_altitudes_m().max()
     assert m["stage_switch_alt_m"] is not None and 0 < m["stage_switch_alt_m"] < top
+    # the network held up: no unit went without hearing a peer, so no event; none needed the
+    # fallback switch either
+    assert result["events"] == []
+    assert {u["stage_switch"]["by"] for u in result["units"]} <= {"evidence", "heard"}
     assert 0 < m["packet_delivery_ratio"] <= 1 and m["radio_energy_mJ"] > 0
     saved = json.loads((out / "outcome.json").read_text())
     assert saved["metrics"] == m and saved["scenario"]["name"] == "default"
@@ -79,7 +83,7 @@ def test_can_log_decodes_with_cantools(default_run):
 def test_tracks_csv_has_the_documented_columns(default_run):
     out, _ = default_run
     header = (out / "tracks.csv").read_text().splitlines()[0]
-    assert header == "t,unit,lat,lon,alt,x,y,vx,vy,stage,setpoint,ref_x,ref_y"
+    assert header == "t,unit,lat,lon,alt,x,y,vx,vy,stage,setpoint,ref_x,ref_y,peers_known,peers_heard"
     assert (out / "plot.png").stat().st_size > 20_000
 
 
@@ -142,6 +146,37 @@ def test_a_lost_vehicle_is_recorded_and_the_others_land_inside(tmp_path: Path, s
     # the lost unit is not inside: 4 of 5, and the outcome names it
     assert result["metrics"]["units_deployed"] == 4 and result["metrics"]["inside_fraction"] == 0.8
     assert [(p["problem"], p["units"]) for p in result["problems"]] == [("units_lost", [3])]
+
+
+def test_the_swarm_network_dies_mid_flight_and_the_formation_still_lands_apart(
+    tmp_path: Path, small_scenario
+):
+    """The hub stops relaying 40 s after release, in stage 1: each agent holds its reference
+    inside the area (or steps in, then holds). Alone, each used to run to the centre and the five
+    landed 0.14 m apart with inside_fraction 1.0 and nothing said (docs/theory.md §17)."""
+    scn = small_scenario()
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec)
+    while swarm.t_s < 40.0:
+        swarm.step()
+    swarm.kill_network()
+    duration = swarm.run()
+    swarm.close()
+    rec.close()
+    result = outcome(scn, rec, swarm.hub.counters(), duration, lost_units(rec, swarm.dead))
+    m = result["metrics"]
+    assert m["inside_fraction"] == 1.0 and m["units_lost"] == 0
+    assert m["min_separation_m"] >= scn.controller.d_0_m, m["min_separation_m"]  # measured 34 m
+    lost = [e for e in result["events"] if e["event"] == "network_lost"]
+    assert sorted(e["unit"] for e in lost) == [1, 2, 3, 4, 5]
+    assert all(40.0 < e["t_s"] <= 40.0 + scn.controller.peer_age_limit_s + 0.5 for e in lost)
+    assert not [e for e in result["events"] if e["event"] == "network_restored"]
+    # stage 1 never ended by evidence: the fallback switched every unit, at switch_by_s
+    assert {u["stage_switch"]["by"] for u in result["units"]} == {"fallback"}
+    assert m["stage_switch_t_s"] == pytest.approx(m["switch_by_s"], abs=0.1)
+    assert result["problems"] == []  # landed inside and apart: a warning, not a failure
+    assert "WARNING: the swarm network was lost by 5 of 5 units" in summary(scn, result, tmp_path,
+                                                                            "fast")
 
 
 def test_check_and_run_reject_a_bad_scenario(tmp_path: Path, scenario_text):
@@ -274,12 +309,40 @@ def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
     scn_file = tmp_path / "small.toml"
     scn_file.write_text(scenario_text(alt_m="80.0", units="4", freeze_alt_m="15.0", speedup="4.0"))
     scn = scenario.load(scn_file)
-    result = run_sitl(scn, tmp_path / "run", progress=False, kill_sitl_at={1: 20.0})
+    result = run_sitl(scn, tmp_path / "run", progress=False, kill_at={"sitl-2": 20.0})
     assert [u["lost"] for u in result["units"]] == [False, True, False, False]
     assert all(u["inside"] for u in result["units"] if not u["lost"])
     assert result["metrics"]["inside_fraction"] == 0.75  # the lost unit is not inside
     assert any(e["process"] == "sitl-2" and e["event"] == "killed" for e in result["events"])
     assert any(e["process"] == "sitl-2" and e["event"] == "died" for e in result["events"])
+    assert {e["unit"] for e in result["events"] if e.get("process") == "sitl-2"} == {2}
+
+
+#: six units released at 120–195 m (15 m layers), a freeze at 15 m: a short flight (~210 sim s)
+#: that still crosses stage 1 into the area
+SITL_SHORT = {"units": "6", "freeze_alt_m": "15.0", "speedup": "4.0"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("child", ["hub", "radiohost", "canbus"])
+def test_sitl_mode_survives_the_swarm_network_dying(tmp_path: Path, scenario_text, child: str):
+    """SIGKILL of the hub, of the radio host or of the CAN bus server 40 s into the flight: no
+    peer is heard any more (a dead radio layer ages every link out at the hub), each agent holds
+    its reference inside the area, and the swarm lands inside and apart, the loss on record."""
+    scn_file = tmp_path / "short.toml"
+    scn_file.write_text(scenario_text(**SITL_SHORT).replace("alt_m = 260.0", "alt_m = 120.0"))
+    scn = scenario.load(scn_file)
+    assert scn.units.alt_m == 120.0
+    result = run_sitl(scn, tmp_path / "run", progress=False, kill_at={child: 40.0})
+    m = result["metrics"]
+    assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0
+    assert m["min_separation_m"] >= scn.controller.d_0_m, m["min_separation_m"]
+    events = result["events"]
+    assert any(e.get("process") == child and e["event"] == "killed" and e["unit"] is None
+               for e in events)
+    lost = {e["unit"] for e in events if e["event"] == "network_lost"}
+    assert lost == set(range(1, 7)), events
+    assert all(e["t_s"] > 40.0 for e in events if e["event"] == "network_lost")
 
 
 
@@ -288,7 +351,7 @@ def test_keeping_up_ratios_and_the_summary_warning(tmp_path: Path, small_scenari
     rec = Recorder(tmp_path, scn)
     for k, period in ((0, 0.1), (1, 0.2)):  # unit 1 ticked at half the controller rate
         for t in np.arange(0.0, 100.0, period):
-            record = TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, SetpointKind.POSITION, 1)
+            record = TickRecord(float(t), 0j, 50.0, 0j, 0j, 0j, 2, SetpointKind.POSITION, 1, 1)
             rec.tracks.append((k, record))
     rec.can_log.radio_tx[:] = (100, 50)  # unit 1's radio sent half the packets due in 100 s
     rec.close()
