@@ -41,13 +41,6 @@ def test_the_gallery_holds_every_scenario_the_readme_shows():
         assert scenario.load(path).n_units >= 10, path  # each one loads and is a swarm
 
 
-#: gallery scenarios whose spread is short of the promise, and why (README, "Scenario gallery")
-SHORT_OF_THE_SPREAD = {
-    "thesis_34": "packet delivery 0.41 at 34 units: peers flicker in and out and the spread never "
-    "settles (the radio channel's capacity, not the formation law)",
-}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("stem", IN_TESTS)
 def test_a_gallery_scenario_lands_inside_and_apart_on_the_ground_and_in_the_air(gallery, stem):
@@ -61,11 +54,18 @@ def test_a_gallery_scenario_lands_inside_and_apart_on_the_ground_and_in_the_air(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stem", [
-    pytest.param(s, marks=pytest.mark.xfail(strict=True, reason=SHORT_OF_THE_SPREAD[s]))
-    if s in SHORT_OF_THE_SPREAD else s
-    for s in IN_TESTS
-])  # fmt: skip
+@pytest.mark.parametrize("stem", IN_TESTS)
 def test_a_gallery_scenario_spreads_near_the_best_placement(gallery, stem):
     m = gallery[stem]["metrics"]
     assert m["cvt_ratio"] <= 1.3 and m["hex_ratio"] >= 0.6  # the gallery's promise (README)
+
+
+@pytest.mark.slow
+def test_the_thesis_34_unit_swarm_switches_stage_and_spreads(gallery):
+    """§4.5.1's 34 units and weights as gliders from a ring 2.2 km out at 400 m: the stage switch
+    happens on evidence, before the fallback, and the spread reaches hex 0.65 (under the thesis'
+    all-on-air CDMA medium it delivered 0.41 of the packets and reached 0.53)."""
+    result = gallery["thesis_34"]
+    m = result["metrics"]
+    assert m["stage_switch_t_s"] is not None and m["stage_switch_t_s"] < m["switch_by_s"]
+    assert m["inside_fraction"] == 1.0 and m["hex_ratio"] >= 0.65
