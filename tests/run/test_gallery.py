@@ -31,8 +31,9 @@ def gallery(tmp_path_factory) -> dict[str, dict]:
                        check=True, timeout=1500)
         return stem, json.loads((folder / "outcome.json").read_text())
 
-    with ThreadPoolExecutor(2) as pool:  # two cores
-        return dict(pool.map(fly, IN_TESTS))
+    longest_first = sorted(IN_TESTS, key=lambda stem: stem != "thesis_34")  # 6 min of the ~13
+    with ThreadPoolExecutor(2) as pool:  # two cores: the long one beside the five short ones
+        return dict(pool.map(fly, longest_first))
 
 
 def test_the_gallery_holds_every_scenario_the_readme_shows():
