@@ -180,7 +180,6 @@ class Medium:
         in time (``overlapping`` nodes at ``overlapping_dbm``) as the interference. A receiver
         that was itself transmitting hears nothing (half duplex). The airtime model's
         counterpart of :meth:`evaluate`."""
-        p = self.params
         others = np.asarray(overlapping, dtype=int).ravel()
         rows = self.gains_db(positions_m, np.r_[sender, others])
         s_mw = 10.0 ** ((tx_dbm + rows[0]) / 10.0)
@@ -190,22 +189,32 @@ class Medium:
             i_mw = 10.0 ** ((np.asarray(overlapping_dbm, float)[:, None] + rows[1:]) / 10.0)
             i_mw[np.arange(others.size), others] = 0.0  # a radio's own signal is not its interference
             interference = i_mw.sum(axis=0)
-        eta_mw = 10.0 ** (p.noise_floor_dbm / 10.0)
-        with np.errstate(divide="ignore"):
-            rss = 10.0 * np.log10(s_mw + eta_mw)
-            cir = 10.0 * np.log10(s_mw / (interference + eta_mw))
-            snr = 10.0 * np.log10(s_mw / eta_mw)
-        measured = rss.copy()
-        if p.measurement_db > 0:
-            measured = rss + self.rng.normal(0.0, p.measurement_db, size=rss.shape)
-        delivered = (rss >= p.sensitivity_dbm) & (cir >= 10.0 * math.log10(p.gamma_t))
-        if p.prr_curve:
-            delivered &= self.rng.random(self.n) < prr_oqpsk(snr, p.packet_bytes)
+        rss, measured, cir, snr, delivered = self._judge(s_mw, interference)
         delivered[sender] = False
         delivered[others] = False  # half duplex: a radio on air hears nothing else
         for row in (rss, measured, cir, snr):
             row[sender] = np.nan
         return PacketEvaluation(rss, measured, cir, snr, delivered)
+
+    def _judge(
+        self, s_mw: np.ndarray, interference_mw: np.ndarray, heard: np.ndarray | bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """RSS, measured RSS, CIR, SNR (dB) and delivery from received and interfering power (mW),
+        for one packet's row or every link: the one rule both evaluations share. Draws the
+        measurement noise, then the reception curve, in that order."""
+        p = self.params
+        eta_mw = 10.0 ** (p.noise_floor_dbm / 10.0)
+        with np.errstate(divide="ignore"):
+            rss = 10.0 * np.log10(s_mw + eta_mw)
+            cir = 10.0 * np.log10(s_mw / (interference_mw + eta_mw))
+            snr = 10.0 * np.log10(s_mw / eta_mw)
+        measured = rss.copy()
+        if p.measurement_db > 0:
+            measured = rss + self.rng.normal(0.0, p.measurement_db, size=rss.shape)
+        delivered = heard & (rss >= p.sensitivity_dbm) & (cir >= 10.0 * math.log10(p.gamma_t))
+        if p.prr_curve:
+            delivered &= self.rng.random(delivered.shape) < prr_oqpsk(snr, p.packet_bytes)
+        return rss, measured, cir, snr, delivered
 
     @property
     def draws(self) -> bool:
@@ -220,27 +229,12 @@ class Medium:
             raise ParameterError(f"tx_dbm: expected {self.n} values, got shape {tx.shape}")
         if np.any(np.isinf(tx)):
             raise ParameterError("tx_dbm: use NaN, not inf, for a silent node")
-        p = self.params
         active = ~np.isnan(tx)
         g_db = self.gains_db(positions_m)
         s_mw = np.where(active[:, None], 10.0 ** ((np.nan_to_num(tx)[:, None] + g_db) / 10.0), 0.0)
         np.fill_diagonal(s_mw, 0.0)
-        eta_mw = 10.0 ** (p.noise_floor_dbm / 10.0)
         interference = s_mw.sum(axis=0)[None, :] - s_mw
-        with np.errstate(divide="ignore"):
-            rss_dbm = 10.0 * np.log10(s_mw + eta_mw)
-            cir_db = 10.0 * np.log10(s_mw / (interference + eta_mw))
-            snr_db = 10.0 * np.log10(s_mw / eta_mw)
-        measured = rss_dbm.copy()
-        if p.measurement_db > 0:
-            measured = rss_dbm + self.rng.normal(0.0, p.measurement_db, size=rss_dbm.shape)
-        delivered = (
-            active[:, None]
-            & (rss_dbm >= p.sensitivity_dbm)
-            & (cir_db >= 10.0 * math.log10(p.gamma_t))
-        )
-        if p.prr_curve:
-            delivered &= self.rng.random(delivered.shape) < prr_oqpsk(snr_db, p.packet_bytes)
+        rss_dbm, measured, cir_db, snr_db, delivered = self._judge(s_mw, interference, active[:, None])
         off = ~np.eye(self.n, dtype=bool)
         silent = ~(active[:, None] & off)
         for m in (rss_dbm, measured, cir_db, snr_db):
