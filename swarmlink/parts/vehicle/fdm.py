@@ -116,10 +116,20 @@ class Glider:
         return self.touchdown is not None
 
     def aircraft_state(self) -> AircraftState:
+        """The state the autopilot and the reports read; on the ground it is still: JSBSim stops
+        at touchdown, and its last velocities are the touchdown's, not the glider's now."""
         f = self.fdm
         e, n, _ = self.home_frame.to_local(
             f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-meters"]
         )
+        if self.landed:
+            return AircraftState(
+                north_m=float(n), east_m=float(e), alt_m=f["position/h-sl-meters"] - self.home[2],
+                v_north_m_s=0.0, v_east_m_s=0.0, v_down_m_s=0.0,
+                roll_rad=f["attitude/phi-rad"], pitch_rad=f["attitude/theta-rad"],
+                yaw_rad=f["attitude/psi-rad"], roll_rate_rad_s=0.0, pitch_rate_rad_s=0.0,
+                yaw_rate_rad_s=0.0, airspeed_m_s=0.0, beta_rad=0.0, qbar_pa=0.0,
+            )  # fmt: skip
         return AircraftState(
             north_m=float(n),
             east_m=float(e),

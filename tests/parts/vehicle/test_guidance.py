@@ -209,6 +209,10 @@ def test_touchdown_is_reported_integration_stops_and_the_vehicle_keeps_answering
                for m in f.received[-20:])
     gp = [m for m in f.received if m.get_type() == "GLOBAL_POSITION_INT"][-1]
     assert abs(gp.relative_alt) < 500  # mm: on the ground
+    # landed means still: JSBSim stopped with the touchdown's velocity, the reports say zero
+    assert (gp.vx, gp.vy, gp.vz) == (0, 0, 0)
+    s = g.aircraft_state()
+    assert s.ground_speed_m_s == s.v_down_m_s == s.airspeed_m_s == s.yaw_rate_rad_s == 0.0
     assert gp.time_boot_ms == pytest.approx(f.node.time_s * 1000, abs=100)
 
 
