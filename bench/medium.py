@@ -97,15 +97,15 @@ def airtime_second(n: int, full_cdma: bool) -> tuple[float, int, float]:
     recent: list[mac.Transmission] = []
     judged = delivered = 0
 
-    def sensed(node: int, t_s: float, on_air: list[mac.Transmission]) -> float:
-        if not on_air:
-            return SWARM.noise_floor_dbm
-        return medium.sensed_dbm(pos, node, [t.node for t in on_air], tx[[t.node for t in on_air]])
+    def busy(node: int, t_s: float, on_air: list[mac.Transmission]) -> bool:
+        nodes = [t.node for t in on_air]
+        synced = [t.start_s + mac.SHR_S <= t_s + mac.CCA_S for t in on_air]
+        return medium.cca_busy(pos, node, nodes, tx[nodes], synced)
 
     t0 = time.perf_counter()
     pending: list[mac.Transmission] = []
     for k, t in enumerate(np.r_[phases, 1.1]):
-        started, _ = csma.run_until(float(t), sensed)
+        started, _ = csma.run_until(float(t), busy)
         pending += started
         recent += started
         done = [p for p in pending if p.end_s < t]

@@ -50,6 +50,9 @@ class ChannelParams:
     #: CCA energy threshold of the airtime model (mac "csma"), dBm: the CC2420's reset value;
     #: 802.15.4 allows up to 10 dB above the sensitivity (−85 dBm here)
     cca_dbm: float = mac.CCA_THRESHOLD_DBM
+    #: CCA mode of the airtime model (the CC2420's MDMCTRL0.CCA_MODE, ``mac.CCA_MODES``): 1 energy
+    #: only, 2 carrier sense only, 3 either, the reset value
+    cca_mode: int = mac.CCA_MODE_RESET
 
     def __post_init__(self) -> None:
         for name in ("d0_m", "exponent", "coherence_s", "gamma_t"):
@@ -62,6 +65,9 @@ class ChannelParams:
                 raise ParameterError(f"channel {name}={v!r}: expected a finite σ ≥ 0")
         if not math.isfinite(self.cca_dbm):
             raise ParameterError(f"channel cca_dbm={self.cca_dbm!r}: expected a finite dBm")
+        if self.cca_mode not in mac.CCA_MODES:
+            raise ParameterError(f"channel cca_mode={self.cca_mode!r}: expected one of "
+                                 f"{', '.join(map(str, mac.CCA_MODES))}")
         if self.packet_bytes < 1:
             raise ParameterError(f"channel packet_bytes={self.packet_bytes}: expected ≥ 1")
 
@@ -167,6 +173,30 @@ class Medium:
         g = self.gains_db(positions_m, on_air)[:, node]
         s_mw = np.sum(10.0 ** ((np.asarray(tx_dbm, float) + g) / 10.0))
         return float(10.0 * np.log10(s_mw + 10.0 ** (self.params.noise_floor_dbm / 10.0)))
+
+    def cca_busy(self, positions_m: npt.ArrayLike, node: int, on_air: npt.ArrayLike,
+                 tx_dbm: npt.ArrayLike, synced: npt.ArrayLike) -> bool:
+        """Does ``node``'s CCA find the channel busy while ``on_air`` transmit at ``tx_dbm``?
+
+        Energy (modes 1, 3): their summed power with the noise floor reaches ``cca_dbm``. Carrier
+        (modes 2, 3): the radio is receiving a frame, one whose synchronisation header is over
+        (``synced``), above the sensitivity and at an SINR the receiver locks on (≥ γ_t). That is
+        the CC2420's default: it defers to every frame it could decode, not only to loud ones."""
+        nodes = np.asarray(on_air, dtype=int).ravel()
+        p = self.params
+        if nodes.size == 0:
+            return False
+        g = self.gains_db(positions_m, nodes)[:, node]
+        s_mw = 10.0 ** ((np.asarray(tx_dbm, float) + g) / 10.0)
+        eta_mw = 10.0 ** (p.noise_floor_dbm / 10.0)
+        total_mw = s_mw.sum()
+        if p.cca_mode != 2 and 10.0 * math.log10(total_mw + eta_mw) >= p.cca_dbm:
+            return True
+        if p.cca_mode == 1:
+            return False
+        lock = (10.0 * np.log10(s_mw + eta_mw) >= p.sensitivity_dbm) & (
+            s_mw >= p.gamma_t * (total_mw - s_mw + eta_mw))
+        return bool(np.any(lock & np.asarray(synced, bool)))
 
     def evaluate_packet(
         self,

@@ -33,6 +33,11 @@ MAC_MIN_BE = 3
 MAC_MAX_BE = 5
 MAC_MAX_CSMA_BACKOFFS = 4
 CCA_THRESHOLD_DBM = float(cc2420.CCA_THR_RESET + cc2420.RSSI_OFFSET_DB)  # CC2420 reset: −77 dBm
+SHR_S = 5 * 8 / cc2420.AIR_RATE_BPS  # preamble and SFD, 160 µs: a receiver is synchronised after it
+#: the CC2420's CCA modes (MDMCTRL0.CCA_MODE): 1 busy on energy ≥ threshold, 2 busy while receiving
+#: a valid 802.15.4 frame (carrier sense), 3 busy on either; the reset value, which TinyOS keeps, is 3
+CCA_MODES = (1, 2, 3)
+CCA_MODE_RESET = 3
 #: the medium's MACs: the thesis' every-radio-on-air CDMA, or airtime with CSMA-CA (this module)
 MACS = ("csma", "cdma")
 
@@ -73,8 +78,9 @@ class _Event:
     attempt: _Attempt = field(compare=False)
 
 
-#: sensed(node, t_s, on_air) -> the power node's radio reads at t_s from the transmissions on air
-Sense = Callable[[int, float, list[Transmission]], float]
+#: busy(node, t_s, on_air) -> does node's CCA, which begins at t_s, find the channel busy, with
+#: ``on_air`` the transmissions that have begun by the CCA's end (the medium knows the gains)
+Busy = Callable[[int, float, list[Transmission]], bool]
 
 
 class Csma:
@@ -88,10 +94,10 @@ class Csma:
     A radio holds one attempt at a time; packets it queues meanwhile wait their turn (FIFO).
     """
 
-    def __init__(self, n: int, rng: np.random.Generator, cca_threshold_dbm: float = CCA_THRESHOLD_DBM):
+    def __init__(self, n: int, rng: np.random.Generator):
         if n < 1:
             raise ParameterError(f"csma n={n!r}: expected ≥ 1 radio")
-        self.n, self.rng, self.cca_threshold_dbm = n, rng, cca_threshold_dbm
+        self.n, self.rng = n, rng
         self.on_air: list[Transmission] = []  # started, not yet ended at the last event
         self.access_failures = 0
         self.airtime_total_s = 0.0
@@ -121,7 +127,7 @@ class Csma:
         heapq.heappush(self._events, _Event(t_s + slots * UNIT_BACKOFF_S, self._order, attempt))
 
     def run_until(
-        self, t_s: float, sensed_dbm: Sense
+        self, t_s: float, busy: Busy
     ) -> tuple[list[Transmission], list[object]]:
         """Every CCA before ``t_s``: returns the transmissions that started and the keys of the
         packets that failed channel access. Nothing offered later can change these: an offer at
@@ -133,7 +139,7 @@ class Csma:
             a, t = ev.attempt, ev.t_s
             self.on_air = [x for x in self.on_air if x.end_s > t]
             listening = [x for x in self.on_air if x.start_s < t + CCA_S and x.node != a.node]
-            if sensed_dbm(a.node, t, listening) >= self.cca_threshold_dbm:
+            if busy(a.node, t, listening):
                 a.nb += 1
                 a.be = min(a.be + 1, MAC_MAX_BE)
                 if a.nb > MAC_MAX_CSMA_BACKOFFS:

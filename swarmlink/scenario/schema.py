@@ -334,7 +334,7 @@ def cross_check(s: Scenario) -> None:
         params = s.radio.channel_params()
     except (TypeError, ValueError) as err:
         raise ScenarioError(f"{src}: radio.medium: {err}") from err
-    if s.radio.mac == "csma" and not params.cca_dbm > params.noise_floor_dbm:
+    if s.radio.mac == "csma" and params.cca_mode != 2 and not params.cca_dbm > params.noise_floor_dbm:
         raise ScenarioError(
             f"{src}: radio.medium.cca_dbm: {params.cca_dbm:g} dBm is not above the noise floor "
             f"({params.noise_floor_dbm:g} dBm): under mac = \"csma\" no CCA would find the channel clear"

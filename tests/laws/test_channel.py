@@ -121,6 +121,32 @@ def test_one_packet_against_every_other_radio_is_the_cdma_evaluation() -> None:
     assert m.sensed_dbm(pos, 0, [1], [tx[1]]) == pytest.approx(alone.rss_dbm[0])
 
 
+@pytest.mark.parametrize(("mode", "quiet", "faint", "faint_unsynced", "two_faint", "loud"), [
+    (1, False, False, False, False, True),
+    (2, False, True, False, False, True),
+    (3, False, True, False, False, True),
+])
+def test_cca_busy_on_energy_on_a_frame_it_could_receive_or_either(
+        mode, quiet, faint, faint_unsynced, two_faint, loud) -> None:
+    """At node 0: node 1 arrives at −88.5 dBm (below the −77 dBm energy threshold, above the
+    −95 dBm sensitivity), node 2 likewise from the other side, node 3 at −47 dBm. Two faint
+    frames at equal power: neither can be locked on (SINR 0 dB < γ_t = 3 dB), and together they
+    are still 8 dB short of the energy threshold, so no mode defers to them."""
+    m = Medium(4, ChannelParams(r0_dbm=-5.0, gamma_t=2.0, shadowing_db=0.0, cca_mode=mode))
+    pos = np.array([[0.0, 0.0], [1500.0, 0.0], [-1500.0, 0.0], [20.0, 0.0]])
+    assert m.sensed_dbm(pos, 0, [1], [0.0]) == pytest.approx(-88.2, abs=0.1)  # with the noise floor
+    assert m.cca_busy(pos, 0, [], [], []) is quiet
+    assert m.cca_busy(pos, 0, [1], [0.0], [True]) is faint
+    assert m.cca_busy(pos, 0, [1], [0.0], [False]) is faint_unsynced  # preamble not over yet
+    assert m.cca_busy(pos, 0, [1, 2], [0.0, 0.0], [True, True]) is two_faint
+    assert m.cca_busy(pos, 0, [3], [0.0], [True]) is loud
+
+
+def test_cca_mode_is_checked() -> None:
+    with pytest.raises(ParameterError, match="cca_mode"):
+        ChannelParams(cca_mode=0)
+
+
 def test_gain_rows_are_the_rows_of_the_full_matrix() -> None:
     m = _medium(6)
     pos = np.random.default_rng(2).uniform(0, 100, (6, 2))

@@ -10,12 +10,10 @@ import pytest
 from swarmlink.errors import ParameterError
 from swarmlink.laws import cc2420, mac
 
-BUSY_DBM, QUIET_DBM = -50.0, -100.0
 
-
-def _busy_if_on_air(node: int, t_s: float, on_air: list) -> float:
+def _busy_if_on_air(node: int, t_s: float, on_air: list) -> bool:
     """A channel where every transmission is heard by everyone (one collision domain)."""
-    return BUSY_DBM if on_air else QUIET_DBM
+    return bool(on_air)
 
 
 def test_airtime_is_the_ppdu_at_250_kbit_s() -> None:
@@ -54,7 +52,7 @@ def test_a_radio_that_hears_the_channel_busy_waits_for_it() -> None:
 
 def test_a_channel_that_stays_busy_is_a_channel_access_failure() -> None:
     csma = mac.Csma(2, np.random.default_rng(1))
-    always_busy = lambda node, t, on_air: BUSY_DBM  # noqa: E731 (e.g. a jammer the MAC cannot see)
+    always_busy = lambda node, t, on_air: True  # noqa: E731 (e.g. a jammer the MAC cannot see)
     csma.offer(0, 0.0, 34, "p")
     started, failed = csma.run_until(1.0, always_busy)
     assert not started and failed == ["p"] and csma.access_failures == 1

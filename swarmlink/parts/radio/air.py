@@ -24,7 +24,7 @@ from swarmlink.adapters.can import BROADCAST, MEDIUM_NODE_ID, Frame, clamp, deco
 from swarmlink.errors import ParameterError, ProtocolError
 from swarmlink.laws import cc2420
 from swarmlink.laws.channel import Evaluation, Medium
-from swarmlink.laws.mac import MACS, Csma, Transmission
+from swarmlink.laws.mac import CCA_S, MACS, SHR_S, Csma, Transmission
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +67,7 @@ class Air:
         if mac not in MACS:
             raise ParameterError(f"air mac={mac!r}: expected one of {', '.join(MACS)}")
         p = medium.params
-        if mac == "csma" and not p.cca_dbm > p.noise_floor_dbm:
+        if mac == "csma" and p.cca_mode != 2 and not p.cca_dbm > p.noise_floor_dbm:
             raise ParameterError(
                 f"air cca_dbm={p.cca_dbm:g}: expected above the noise floor "
                 f"({p.noise_floor_dbm:g} dBm), or no CCA would ever find the channel clear"
@@ -82,7 +82,7 @@ class Air:
         self.motion = motion
         self.mac = mac
         self.handoff_jitter_s = handoff_jitter_s
-        self.csma = Csma(medium.n, medium.rng, medium.params.cca_dbm) if mac == "csma" else None
+        self.csma = Csma(medium.n, medium.rng) if mac == "csma" else None
         self.tx_dbm = np.full(len(node_ids), np.nan)  # NaN: not heard yet
         self.bad_frame_count = 0
         self.packets = 0  # packets put on air (csma: that got channel access)
@@ -181,7 +181,7 @@ class Air:
         self._advance(now_s)
         if self.csma is None:
             return []
-        started, failed = self.csma.run_until(now_s, self._sensed)
+        started, failed = self.csma.run_until(now_s, self._busy)
         self.packets += len(started)
         self._judge.extend(started)
         self._recent.extend(started)
@@ -199,12 +199,12 @@ class Air:
             self._recent = [t for t in self._recent if t.end_s > oldest]
         return out
 
-    def _sensed(self, node: int, t_s: float, on_air: list[Transmission]) -> float:
+    def _busy(self, node: int, t_s: float, on_air: list[Transmission]) -> bool:
         if not on_air:
-            return self.medium.params.noise_floor_dbm
-        nodes = [t.node for t in on_air]
-        return self.medium.sensed_dbm(self.positions_m, node, nodes,
-                                      [t.key.tx_dbm for t in on_air])  # type: ignore[attr-defined]
+            return False
+        synced = [t.start_s + SHR_S <= t_s + CCA_S for t in on_air]
+        return self.medium.cca_busy(self.positions_m, node, [t.node for t in on_air],
+                                    [t.key.tx_dbm for t in on_air], synced)  # type: ignore[attr-defined]
 
     def _verdicts(self, t: Transmission, now_s: float) -> list[can.Message]:
         packet = t.key

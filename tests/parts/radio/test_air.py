@@ -78,6 +78,27 @@ def test_a_more_sensitive_cca_turns_hidden_terminals_into_deferring_ones() -> No
     assert collided / 200 == pytest.approx(1 / 8, abs=0.07)
 
 
+@pytest.mark.parametrize(("cca_mode", "expected"), [(1, 1.0), (3, 22 / 64)])
+def test_carrier_sense_defers_to_frames_too_faint_for_the_energy_threshold(cca_mode, expected) -> None:
+    """1 and 3 are 1.5 km apart: each reads the other at −88.5 dBm, below the −77 dBm energy
+    threshold but above the −95 dBm sensitivity. Energy only (mode 1): both find the channel
+    clear and their 4.3 ms packets collide at 2, halfway, nearly always. The CC2420's reset mode
+    3 also reports busy while it receives a frame, which it knows once the frame's preamble and
+    SFD are in (160 µs): a radio whose CCA ends that long after the other began defers. Backoff
+    slots 0–7 each: the same slot (8 of 64 pairs) or adjacent ones (14: the CCA ends 128 µs
+    after a slot boundary, before the other's SFD) still collide, 22 in 64."""
+    from dataclasses import replace
+
+    air = _air([[0, 0], [750, 0], [1500, 0]], replace(SWARM, cca_mode=cca_mode))
+    collided = 0
+    for k in range(400):
+        air.on_frame(_tx(1, k % 256, psdu=127), k * 0.1)
+        air.on_frame(_tx(3, k % 256, psdu=127), k * 0.1)
+        got = _reports(air.tick(k * 0.1 + 0.05))
+        collided += got[(1, 2)] == got[(3, 2)] == "lost"
+    assert collided / 400 == pytest.approx(expected, abs=0.07)  # 400 draws: σ ≈ 0.024
+
+
 def test_a_radio_that_hears_its_neighbour_defers_instead_of_colliding() -> None:
     air = _air([[0, 0], [50, 0], [25, 40]])
     lost = 0
