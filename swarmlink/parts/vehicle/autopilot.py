@@ -289,6 +289,7 @@ class Autopilot:
             raise ParameterError(f"orbit_radius_m must be > 0, got {self.orbit_radius_m!r}")
         self._setpoint: Setpoint | None = None
         self._setpoint_s = -math.inf
+        self._held = False  # a station's target: it stands until replaced, no timeout
         self._failsafe_centre: tuple[float, float] | None = None
         self._final_course: float | None = None  # set while on the final glide
         self._glide_slope = 0.0  # sink ÷ ground speed, low-passed (the phugoid is not the glide)
@@ -300,9 +301,10 @@ class Autopilot:
 
     # -- setpoints and mode ---------------------------------------------------------------------
 
-    def command(self, setpoint: Setpoint, now_s: float) -> None:
+    def command(self, setpoint: Setpoint, now_s: float, held: bool = False) -> None:
         """Take a setpoint received at sim time ``now_s``; an unusable one (see
-        :func:`check_setpoint`, which the MAVLink face applies first) raises ParameterError."""
+        :func:`check_setpoint`, which the MAVLink face applies first) raises ParameterError.
+        ``held``: it stands until the next one (a flight mode's target), without the timeout."""
         why = check_setpoint(setpoint)
         if why is not None:
             raise ParameterError(why)
@@ -311,7 +313,14 @@ class Autopilot:
             self._final_course = None
         self._setpoint = setpoint
         self._setpoint_s = now_s
+        self._held = held
         self._failsafe_centre = None
+
+    def release(self) -> None:
+        """Drop a held target: the next setpoint flies, and without one the failsafe begins."""
+        if self._held:
+            self._held = False
+            self._setpoint_s = -math.inf
 
     def set_landed(self) -> None:
         self._landed = True
@@ -325,7 +334,7 @@ class Autopilot:
         if self._landed:
             return Mode.LANDED
         sp = self._setpoint
-        if sp is None or now_s - self._setpoint_s > self.setpoint_timeout_s:
+        if sp is None or (not self._held and now_s - self._setpoint_s > self.setpoint_timeout_s):
             return Mode.FAILSAFE
         if isinstance(sp, VelocitySetpoint):
             return Mode.VELOCITY

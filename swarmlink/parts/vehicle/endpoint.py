@@ -7,13 +7,22 @@ What it speaks:
 * streams, scheduled on sim time: HEARTBEAT 1 Hz, GLOBAL_POSITION_INT 10 Hz, ATTITUDE 10 Hz,
   SYS_STATUS 1 Hz (``errors_comm`` = rejected input), EXTENDED_SYS_STATE 1 Hz, SYSTEM_TIME 1 Hz,
   HOME_POSITION every 5 s; TIMESYNC answered; STATUSTEXT at touchdown;
+  GPS_RAW_INT and VFR_HUD 1 Hz; the battery is absent (SYS_STATUS: no battery sensor,
+  UINT16_MAX volts, −1 current and remaining, as MAVLink says for "not sent");
 * COMMAND_LONG / COMMAND_INT: SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL, REQUEST_MESSAGE,
-  REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_CHANGE_SPEED (guided airspeed), and
-  ``MAV_CMD_SIM_STEP`` (lock-step, :mod:`swarmlink.adapters.mavlink.messages`);
-  everything else gets MAV_RESULT_UNSUPPORTED -- every command addressed to us gets a COMMAND_ACK;
-* SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (position-only -> orbit the point, velocity-only ->
-  track the course; altitude and z velocity ignored: a glider cannot hold height) and
-  SET_ATTITUDE_TARGET (roll and pitch from the quaternion; yaw ignored);
+  REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_CHANGE_SPEED (guided airspeed, inside
+  the envelope, else DENIED), ``MAV_CMD_SIM_STEP`` (lock-step,
+  :mod:`swarmlink.adapters.mavlink.messages`), and ArduPlane's flight commands
+  (:mod:`~swarmlink.parts.vehicle.modes`): DO_SET_MODE, COMPONENT_ARM_DISARM, DO_REPOSITION,
+  NAV_LAND, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH; everything else gets MAV_RESULT_UNSUPPORTED --
+  every command addressed to us gets a COMMAND_ACK; SET_MODE (ACKed as command 11, as ArduPilot
+  does); MISSION_ITEM(_INT) with ``current = 2`` (a guided goto, MISSION_ACK), no missions
+  otherwise (MISSION_REQUEST_LIST gets a count of 0, an upload MISSION_ACK UNSUPPORTED);
+* SET_POSITION_TARGET_LOCAL_NED (frames LOCAL_NED; LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED
+  and BODY_FRD about where the glider is, the body ones turned by its heading) / _GLOBAL_INT
+  (position-only -> orbit the point, velocity-only -> track the course; altitude and z velocity
+  ignored: a glider cannot hold height) and SET_ATTITUDE_TARGET (roll and pitch from the
+  quaternion; yaw ignored), obeyed from whoever flies the glider in its mode;
 * the parameter protocol over :data:`PARAMS`.
 
 Bad input never raises: undecodable bytes count in ``rx_rejected`` (one parser per peer; reported
@@ -51,6 +60,7 @@ from swarmlink.parts.vehicle.autopilot import (
     VelocitySetpoint,
     check_setpoint,
 )
+from swarmlink.parts.vehicle.modes import SETTABLE, Control, FlightMode
 from swarmlink.parts.vehicle.reports import (
     DEFAULT_INTERVALS_S,
     MIN_INTERVAL_S,
@@ -70,6 +80,13 @@ _GLOBAL_FRAMES = {
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
+#: local frames about the glider's position, and whether x/y are along its heading (body) or N/E
+_OFFSET_FRAMES = {
+    mavlink.MAV_FRAME_LOCAL_OFFSET_NED: False,
+    mavlink.MAV_FRAME_BODY_NED: True,
+    mavlink.MAV_FRAME_BODY_OFFSET_NED: True,
+    mavlink.MAV_FRAME_BODY_FRD: True,
 }
 
 
@@ -117,7 +134,16 @@ class SpeedChanged:
     airspeed_m_s: float
 
 
-Event = SetpointReceived | StepRequested | ParamChanged | SpeedChanged
+@dataclass(frozen=True)
+class ModeSet:
+    """Fly ``mode``; ``target_ne`` (north, east m about home) is the point to circle, None: where
+    the glider is (RTL: home)."""
+
+    mode: FlightMode
+    target_ne: tuple[float, float] | None = None
+
+
+Event = SetpointReceived | StepRequested | ParamChanged | SpeedChanged | ModeSet
 
 
 class VehicleEndpoint:
@@ -131,6 +157,7 @@ class VehicleEndpoint:
         unix_epoch_s: float = 0.0,
         max_peers: int = 32,
         signing: Signing | None = None,
+        airspeed_limits_m_s: tuple[float, float] = (0.0, SPEED_MAX_M_S),
     ):
         self.encoder = Encoder(system_id, component_id, signing, unix_s=unix_epoch_s)
         self.signing = signing  # every peer's packets must carry it; ours are signed with it
@@ -138,7 +165,9 @@ class VehicleEndpoint:
         self.component_id = component_id
         self.home = home  # lat_deg, lon_deg, alt_m AMSL (the ground under the release point)
         self.home_frame = LocalFrame(*home)
-        self.reports = Reports(system_id, home, unix_epoch_s)
+        self.control = Control()
+        self.reports = Reports(system_id, home, unix_epoch_s, control=self.control)
+        self.airspeed_limits_m_s = airspeed_limits_m_s  # DO_CHANGE_SPEED inside these
         self.max_peers = max_peers
         self.params = {name: spec.default for name, spec in PARAMS.items()}
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
@@ -218,6 +247,13 @@ class VehicleEndpoint:
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg.target_system, msg.target_component):
                 self._command(msg, peer, events)
+        elif kind == "SET_MODE" and msg.target_system == self.system_id:
+            result = self._set_mode(msg.base_mode, msg.custom_mode, msg.get_srcSystem(), events)
+            self.ack(mavlink.MAVLINK_MSG_ID_SET_MODE, result, msg.get_srcSystem(),
+                     msg.get_srcComponent())
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_COUNT", "MISSION_REQUEST_LIST") \
+                and self._for_us(msg.target_system, msg.target_component):
+            self._mission(msg, events)
         elif kind == "SETUP_SIGNING":  # the key is given at start, as ArduPilot takes it over USB
             self.refuse("setup_signing", f"SETUP_SIGNING from {peer!r} refused: the signing key "
                         "is set when the SITL starts, not over the link")
@@ -246,6 +282,13 @@ class VehicleEndpoint:
         peer: Peer,
         events: list[Event],
     ) -> None:
+        src = msg.get_srcSystem()
+        if not self.control.obeys_setpoints_from(src):
+            holder = "nobody's" if self.control.station is None else f"system {self.control.station}'s"
+            self.refuse("setpoint_not_in_control",
+                        f"{msg.get_type()} from system {src} ({peer!r}) ignored: in "
+                        f"{self.control.mode.name} the glider obeys {holder} setpoints")
+            return
         why = parsed if isinstance(parsed, str) else check_setpoint(parsed)
         if why is not None:
             self.setpoints_rejected += 1
@@ -256,9 +299,19 @@ class VehicleEndpoint:
         events.append(SetpointReceived(parsed, peer))
 
     def _local_ned(self, msg: mavlink.MAVLink_message) -> Setpoint | str:
-        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
-            return f"coordinate_frame {msg.coordinate_frame} (only MAV_FRAME_LOCAL_NED about home)"
-        return self._from_mask(msg.type_mask, (msg.x, msg.y), (msg.vx, msg.vy))
+        frame = msg.coordinate_frame
+        if frame == mavlink.MAV_FRAME_LOCAL_NED:
+            return self._from_mask(msg.type_mask, (msg.x, msg.y), (msg.vx, msg.vy))
+        if frame not in _OFFSET_FRAMES:
+            return (f"coordinate_frame {frame}: expected LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, "
+                    "BODY_OFFSET_NED or BODY_FRD")
+        if self._last is None:
+            return f"coordinate_frame {frame} is about the glider, whose position is not known yet"
+        s = self._last.state
+        yaw = s.yaw_rad if _OFFSET_FRAMES[frame] else 0.0
+        dn, de = _turn(msg.x, msg.y, yaw)
+        return self._from_mask(msg.type_mask, (s.north_m + dn, s.east_m + de),
+                               _turn(msg.vx, msg.vy, yaw))
 
     def _global_int(self, msg: mavlink.MAVLink_message) -> Setpoint | str:
         target = PositionTarget.from_mavlink(msg)
@@ -320,12 +373,27 @@ class VehicleEndpoint:
         elif cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             # param1 speed type (0 airspeed, 1 ground speed: a glider in still air flies both the
             # same), param2 the speed in m/s, -1 = no change (MAVLink common.xml)
+            lo, hi = self.airspeed_limits_m_s
             if p1 in (0, 1) and p2 == -1:
                 pass
-            elif p1 in (0, 1) and math.isfinite(p2) and 0 < p2 <= SPEED_MAX_M_S:
+            elif p1 in (0, 1) and math.isfinite(p2) and 0 < p2 and lo <= p2 <= hi:
                 events.append(SpeedChanged(float(p2)))
             else:
                 result = mavlink.MAV_RESULT_DENIED
+        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            result = self._set_mode(p1, p2, src[0], events)
+        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = self._arm(p1)
+        elif cmd in (mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_CMD_NAV_LAND,
+                     mavlink.MAV_CMD_NAV_LOITER_UNLIM):
+            point = self._command_point(msg)
+            mode = FlightMode.LOITER if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM else FlightMode.GUIDED
+            if isinstance(point, str) or (point is None and cmd == mavlink.MAV_CMD_DO_REPOSITION):
+                result = mavlink.MAV_RESULT_DENIED  # out of range, or a reposition to nowhere
+            else:
+                result = self._enter(mode, src[0], events, point)
+        elif cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            result = self._enter(FlightMode.RTL, src[0], events)
         elif cmd == MAV_CMD_SIM_STEP:
             if math.isfinite(p1) and p1 >= 0.0:
                 events.append(StepRequested(float(p1), peer, *src))
@@ -334,6 +402,74 @@ class VehicleEndpoint:
         else:
             result = mavlink.MAV_RESULT_UNSUPPORTED
         self.ack(cmd, result, *src)
+
+    # -- flight modes (modes.py) -----------------------------------------------------------------
+
+    @property
+    def landed(self) -> bool:
+        return self._last is not None and self._last.landed
+
+    def _set_mode(self, base_mode: float, custom_mode: float, by: int, events: list[Event]) -> int:
+        if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_DENIED  # only ArduPlane's custom modes mean anything here
+        if custom_mode not in {int(m) for m in SETTABLE}:
+            return mavlink.MAV_RESULT_DENIED
+        return self._enter(FlightMode(int(custom_mode)), by, events)
+
+    def _enter(self, mode: FlightMode, by: int, events: list[Event],
+               target_ne: tuple[float, float] | None = None) -> int:
+        if self.landed:
+            return mavlink.MAV_RESULT_DENIED  # on the ground a glider flies no mode
+        self.control.set(mode, by, self._now_s)
+        events.append(ModeSet(mode, target_ne))
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _arm(self, p1: float) -> int:
+        """A released glider is armed (its autopilot flies it) until it lands, and then disarmed:
+        arming in flight and disarming on the ground change nothing; the others cannot be done."""
+        if p1 == 1:
+            return mavlink.MAV_RESULT_DENIED if self.landed else mavlink.MAV_RESULT_ACCEPTED
+        if p1 == 0:
+            return mavlink.MAV_RESULT_ACCEPTED if self.landed else mavlink.MAV_RESULT_DENIED
+        return mavlink.MAV_RESULT_DENIED
+
+    def _command_point(self, msg: mavlink.MAVLink_message) -> tuple[float, float] | str | None:
+        """The north/east point of a command's lat/lon (param5/6; COMMAND_INT x/y in 1e-7°): None
+        when it gives none (NaN, or both 0), "bad" when it is out of range."""
+        if msg.get_type() == "COMMAND_INT":
+            if msg.x == 0 and msg.y == 0:
+                return None
+            lat, lon = msg.x * 1e-7, msg.y * 1e-7
+        else:
+            lat, lon = msg.param5, msg.param6
+            if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0 and lon == 0):
+                return None
+        return self._north_east(lat, lon)
+
+    def _north_east(self, lat: float, lon: float) -> tuple[float, float] | str:
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return "bad"
+        e, n, _ = self.home_frame.to_local(lat, lon, self.home[2])
+        return float(n), float(e)
+
+    def _mission(self, msg: mavlink.MAVLink_message, events: list[Event]) -> None:
+        """No missions; a MISSION_ITEM with ``current = 2`` is a guided goto (ArduPilot's rule)."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        kind = msg.get_type()
+        if kind == "MISSION_REQUEST_LIST":
+            self._send(mavlink.MAVLink_mission_count_message(*src, 0, msg.mission_type))
+            return
+        result = mavlink.MAV_MISSION_UNSUPPORTED
+        if kind != "MISSION_COUNT" and msg.current == 2:
+            scale = 1e-7 if kind == "MISSION_ITEM_INT" else 1.0
+            point = self._north_east(msg.x * scale, msg.y * scale)
+            if isinstance(point, str):
+                result = mavlink.MAV_MISSION_INVALID
+            elif self._enter(FlightMode.GUIDED, src[0], events, point) == mavlink.MAV_RESULT_ACCEPTED:
+                result = mavlink.MAV_MISSION_ACCEPTED
+            else:
+                result = mavlink.MAV_MISSION_DENIED
+        self._send(mavlink.MAVLink_mission_ack_message(*src, result, msg.mission_type))
 
     def _msg_id(self, value: float) -> int | None:
         if not math.isfinite(value) or value != int(value):
@@ -447,6 +583,12 @@ class VehicleEndpoint:
         self.statustext(touchdown_text(telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m))
         self._send(self.reports.build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, telemetry))
         self._send(self.reports.build(mavlink.MAVLINK_MSG_ID_HEARTBEAT, telemetry))
+
+
+def _turn(x: float, y: float, yaw_rad: float) -> tuple[float, float]:
+    """Body x (forward) / y (right) to north / east for a heading of ``yaw_rad``."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return x * c - y * s, x * s + y * c
 
 
 def _param_name(raw: bytes | str) -> str:

@@ -16,7 +16,9 @@ from swarmlink.adapters.mavlink.codec import Signing, mavlink
 from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
 from swarmlink.parts.clock import Clock, StepClock
 from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
+from swarmlink.parts.vehicle.autopilot import PositionSetpoint
 from swarmlink.parts.vehicle.endpoint import (
+    ModeSet,
     ParamChanged,
     Peer,
     SetpointReceived,
@@ -25,6 +27,7 @@ from swarmlink.parts.vehicle.endpoint import (
     VehicleEndpoint,
 )
 from swarmlink.parts.vehicle.fdm import Glider
+from swarmlink.parts.vehicle.modes import FlightMode
 
 log = logging.getLogger(__name__)
 #: how far a lock-step clock goes unless told (``--horizon-s``): a day of flight; a glider is down
@@ -72,13 +75,35 @@ class SitlNode:
         """One datagram from ``peer``; setpoints go to the autopilot at the current sim time."""
         for ev in self.endpoint.receive(data, peer, self.glider.time_s):
             if isinstance(ev, SetpointReceived):
-                self.glider.autopilot.command(ev.setpoint, self.glider.time_s)
+                # a station's position target in GUIDED stands like a goto's: MAVSDK stops
+                # streaming its offboard setpoints 3 s after start (it looks for PX4's OFFBOARD)
+                held = (self.endpoint.control.mode is FlightMode.GUIDED
+                        and isinstance(ev.setpoint, PositionSetpoint))
+                self.glider.autopilot.command(ev.setpoint, self.glider.time_s, held=held)
             elif isinstance(ev, SpeedChanged):
                 self.glider.autopilot.guided_airspeed_m_s = ev.airspeed_m_s
             elif isinstance(ev, ParamChanged):
                 self._apply_param(ev.name, ev.value)
             elif isinstance(ev, StepRequested):
                 self._step(ev, peer)
+            elif isinstance(ev, ModeSet):
+                self._fly_mode(ev)
+
+    def _fly_mode(self, ev: ModeSet) -> None:
+        """AUTO drops the held target; the others circle theirs: the point given, home for RTL,
+        else where the glider is now."""
+        ap = self.glider.autopilot
+        if ev.mode is FlightMode.AUTO:
+            ap.release()
+            return
+        if ev.target_ne is not None:
+            north, east = ev.target_ne
+        elif ev.mode is FlightMode.RTL:
+            north, east = 0.0, 0.0
+        else:
+            s = self.glider.aircraft_state()
+            north, east = s.north_m, s.east_m
+        ap.command(PositionSetpoint(north, east), self.glider.time_s, held=True)
 
     def _step(self, ev: StepRequested, peer: Peer) -> None:
         """Lock-step: only the clock's owner moves it, and never past the horizon."""
@@ -159,5 +184,7 @@ def make_node(
 ) -> SitlNode:
     """A vehicle released at ``init``: glider, endpoint (home = the ground under the release)."""
     glider = Glider(init, aircraft=aircraft, fdm_rate_hz=fdm_rate_hz)
-    endpoint = VehicleEndpoint(system_id, glider.home, unix_epoch_s=unix_epoch_s, signing=signing)
+    env = glider.autopilot.envelope
+    endpoint = VehicleEndpoint(system_id, glider.home, unix_epoch_s=unix_epoch_s, signing=signing,
+                               airspeed_limits_m_s=(env.airspeed_min_m_s, env.airspeed_max_m_s))
     return SitlNode(glider, endpoint, clock, outs, clock_from, horizon_s)

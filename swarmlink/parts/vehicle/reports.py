@@ -5,12 +5,13 @@ the other streams, built from one :class:`VehicleTelemetry` (sans-I/O; the endpo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from swarmlink.adapters.mavlink.codec import mavlink
 from swarmlink.adapters.mavlink.messages import GlobalPosition, boot_ms, e7
 from swarmlink.errors import ParameterError
 from swarmlink.parts.vehicle.autopilot import AircraftState, Mode
+from swarmlink.parts.vehicle.modes import Control, FlightMode
 
 DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,  # MAVLink heartbeat rule: 1 Hz
@@ -20,7 +21,10 @@ DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,  # what MAVSDK's gps_info and QGC's GPS widget read
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: 1.0,  # airspeed, groundspeed, climb: the HUD, fixedwing_metrics
 }
+GPS_SATELLITES = 12  # a perfect 3D fix: the count is our choice, HDOP/VDOP 1.0
 MIN_INTERVAL_S = 0.01  # fastest stream: one message per FDM tick at 100 Hz
 ONE_SHOT_IDS = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 
@@ -28,6 +32,7 @@ ONE_SHOT_IDS = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 _SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
     | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
     | mavlink.MAV_SYS_STATUS_SENSOR_GPS
@@ -43,16 +48,6 @@ _CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
-# HEARTBEAT.custom_mode in ArduPlane's numbering (ArduPlane mode.h), because ground stations name a
-# fixed wing's custom mode that way: GUIDED while a setpoint is in force, CIRCLE in failsafe,
-# MANUAL (disarmed) once landed.
-CUSTOM_MODE = {
-    Mode.FAILSAFE: 1,  # CIRCLE
-    Mode.VELOCITY: 15,  # GUIDED
-    Mode.ATTITUDE: 15,
-    Mode.POSITION: 15,
-    Mode.LANDED: 0,  # MANUAL
-}
 
 
 @dataclass(frozen=True)
@@ -74,8 +69,9 @@ class Reports:
 
     system_id: int
     home: tuple[float, float, float]  # lat_deg, lon_deg, alt_m AMSL
-    unix_epoch_s: float = 0.0  # SYSTEM_TIME = epoch + sim time (0 keeps fast mode pure)
+    unix_epoch_s: float = 0.0  # SYSTEM_TIME = epoch + sim time
     rx_rejected: int = 0
+    control: Control = field(default_factory=Control)  # the flight mode HEARTBEAT reports
 
     def build(self, msg_id: int, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
         builder = _BUILDERS.get(msg_id)
@@ -98,8 +94,10 @@ class Reports:
         )  # fmt: skip
 
     def _sys_status(self, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
+        # health also says the pre-arm checks pass (ArduPilot's bit): a released glider is armed
+        health = _SENSORS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
         return mavlink.MAVLink_sys_status_message(
-            _SENSORS, _SENSORS, _SENSORS, 0, 0xFFFF, -1, -1, 0,
+            _SENSORS, _SENSORS, health, 0, 0xFFFF, -1, -1, 0,
             min(self.rx_rejected, 0xFFFF), 0, 0, 0, 0,
         )  # fmt: skip
 
@@ -124,22 +122,40 @@ class Reports:
             _CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.system_id
         )
 
+    def _gps_raw_int(self, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
+        s = tm.state
+        cog = round(math.degrees(s.course_rad) * 100.0) % 36000 if s.ground_speed_m_s > 0 else 65535
+        return mavlink.MAVLink_gps_raw_int_message(
+            int(tm.time_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, e7(tm.lat_deg), e7(tm.lon_deg),
+            round(tm.alt_m * 1000.0), 100, 100, round(s.ground_speed_m_s * 100.0), cog,
+            GPS_SATELLITES,
+        )  # fmt: skip
+
+    def _vfr_hud(self, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
+        s = tm.state
+        heading = round(math.degrees(s.yaw_rad)) % 360
+        return mavlink.MAVLink_vfr_hud_message(
+            s.airspeed_m_s, s.ground_speed_m_s, heading, 0, tm.alt_m, -s.v_down_m_s
+        )
+
     def _heartbeat(self, tm: VehicleTelemetry) -> mavlink.MAVLink_message:
+        """ArduPlane's HEARTBEAT: its autopilot type, so stations name the modes; CIRCLE and
+        MAV_STATE_CRITICAL when swarm control's setpoints stopped (the failsafe)."""
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        mode = self.control.mode
+        status = mavlink.MAV_STATE_ACTIVE
         if tm.landed:
-            status = mavlink.MAV_STATE_STANDBY
+            mode, status = FlightMode.MANUAL, mavlink.MAV_STATE_STANDBY
         else:
             base |= (
                 mavlink.MAV_MODE_FLAG_SAFETY_ARMED
                 | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
                 | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
             )
-            status = (
-                mavlink.MAV_STATE_CRITICAL if tm.mode is Mode.FAILSAFE
-                else mavlink.MAV_STATE_ACTIVE
-            )
+            if mode is FlightMode.AUTO and tm.mode is Mode.FAILSAFE:
+                mode, status = FlightMode.CIRCLE, mavlink.MAV_STATE_CRITICAL
         return mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, base, CUSTOM_MODE[tm.mode],
+            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(mode),
             status, 3,
         )
 
@@ -153,4 +169,6 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: Reports._system_time,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: Reports._home_position,
     mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: Reports._autopilot_version,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: Reports._gps_raw_int,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: Reports._vfr_hud,
 }

@@ -236,3 +236,28 @@ def test_another_jsbsim_model_loads_with_an_estimated_envelope_and_glides() -> N
     assert all(env.airspeed_stall_m_s < s.airspeed_m_s < env.airspeed_max_m_s for s in states)
     mean_v = sum(s.airspeed_m_s for s in states) / len(states)
     assert mean_v == pytest.approx(env.airspeed_cruise_m_s, rel=0.15)
+
+
+def test_a_station_goto_is_held_without_setpoints_and_rtl_circles_home() -> None:
+    """DO_REPOSITION 500 m east (COMMAND_INT, as MAVProxy's guided sends it): with no setpoint
+    after it the glider does not fall into the failsafe but circles the point; RTL then takes it
+    back over home. Without a target it would circle where the failsafe began."""
+    f = Flight()
+    lat, lon, _ = pymap3d.ned2geodetic(0.0, 500.0, 0.0, START.lat_deg, START.lon_deg,
+                                       START.terrain_alt_m)
+    f.send(M.MAVLink_command_int_message(
+        1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+        M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, 0, round(lat * 1e7), round(lon * 1e7), 100.0))
+    f.fly(150.0)
+    ap = f.node.glider.autopilot
+    assert ap.mode(f.node.time_s) is Mode.POSITION  # held: no timeout into the failsafe
+    late = f.since(f.node.time_s - 30.0)
+    assert max(math.hypot(s.north_m, s.east_m - 500.0) for s in late) < 80.0
+    hb = [m for m in f.received if m.get_type() == "HEARTBEAT"][-1]
+    assert hb.custom_mode == 15  # GUIDED
+    f.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0,
+                                          0, 0, 0, 0, 0, 0, 0))
+    f.fly(150.0)
+    late = f.since(f.node.time_s - 30.0)
+    assert max(math.hypot(s.north_m, s.east_m) for s in late) < 80.0
+    assert [m for m in f.received if m.get_type() == "HEARTBEAT"][-1].custom_mode == 11  # RTL

@@ -93,6 +93,7 @@ def test_streams_follow_sim_time_at_their_default_rates(ep: VehicleEndpoint) -> 
     assert counts["ATTITUDE"] == 100
     assert counts["SYS_STATUS"] == counts["EXTENDED_SYS_STATE"] == counts["SYSTEM_TIME"] == 10
     assert counts["HOME_POSITION"] == 2  # every 5 s
+    assert counts["GPS_RAW_INT"] == counts["VFR_HUD"] == 10
 
 
 def test_telemetry_is_in_mavlink_units(ep: VehicleEndpoint) -> None:
@@ -111,9 +112,23 @@ def test_telemetry_is_in_mavlink_units(ep: VehicleEndpoint) -> None:
     assert systime.time_unix_usec == round((1_700_000_000.0 + 12.345) * 1e6)
     assert systime.time_boot_ms == 12345
     hb = by_type["HEARTBEAT"]
-    assert hb.type == M.MAV_TYPE_FIXED_WING and hb.custom_mode == 15  # ArduPlane GUIDED
+    assert hb.type == M.MAV_TYPE_FIXED_WING and hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb.custom_mode == 10  # ArduPlane AUTO: swarm control
     assert hb.system_status == M.MAV_STATE_ACTIVE
     assert hb.base_mode & M.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    gps = by_type["GPS_RAW_INT"]
+    assert gps.fix_type == M.GPS_FIX_TYPE_3D_FIX and gps.satellites_visible > 4
+    assert (gps.lat, gps.lon, gps.alt) == (470001234, 80005678, 700_000)
+    assert gps.vel == round(math.hypot(4.13, 6.55) * 100)  # cm/s over ground
+    assert gps.cog == pytest.approx(math.degrees(math.atan2(6.55, -4.13)) * 100, abs=1)
+    hud = by_type["VFR_HUD"]
+    assert hud.airspeed == pytest.approx(7.0) and hud.groundspeed == pytest.approx(7.74, abs=0.01)
+    assert hud.heading == 122 and hud.climb == pytest.approx(-0.12) and hud.alt == 700.0
+    sys_status = by_type["SYS_STATUS"]  # no battery: MAVLink's "not sent" values
+    assert not sys_status.onboard_control_sensors_present & M.MAV_SYS_STATUS_SENSOR_BATTERY
+    assert (sys_status.voltage_battery, sys_status.current_battery,
+            sys_status.battery_remaining) == (65535, -1, -1)
 
 
 def test_heartbeat_says_failsafe_and_landed(ep: VehicleEndpoint) -> None:
@@ -159,7 +174,7 @@ def test_every_command_gets_an_ack(ep: VehicleEndpoint) -> None:
     assert acks(gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 0, float("nan"))) == [
         (M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_DENIED)]
     # COMMAND_INT too, and the ACK is addressed to the sender
-    gcs.send(M.MAVLink_command_int_message(1, 1, 0, M.MAV_CMD_DO_REPOSITION, 0, 0,
+    gcs.send(M.MAVLink_command_int_message(1, 1, 0, M.MAV_CMD_DO_DIGICAM_CONTROL, 0, 0,
                                            0, 0, 0, 0, 0, 0, 0))
     (ack,) = [m for m in gcs.replies() if m.get_type() == "COMMAND_ACK"]
     assert (ack.result, ack.target_system, ack.target_component) == (
@@ -240,7 +255,7 @@ BAD_SETPOINTS = [
     pytest.param(local_ned(POSITION_ONLY, x=float("inf")), id="infinite-position"),
     pytest.param(local_ned(POSITION_ONLY, x=5e6), id="position-out-of-range"),
     pytest.param(local_ned(0x0FFF), id="mask-ignores-everything"),
-    pytest.param(local_ned(VELOCITY_ONLY, vx=3.0, frame=M.MAV_FRAME_BODY_NED), id="unsupported-frame"),
+    pytest.param(local_ned(VELOCITY_ONLY, vx=3.0, frame=M.MAV_FRAME_GLOBAL), id="unsupported-frame"),
     pytest.param(global_int(POSITION_ONLY, 950000000, 0), id="latitude-95-deg"),
     pytest.param(M.MAVLink_set_attitude_target_message(
         0, 1, 1, 0, [float("nan"), 0, 0, 0], 0, 0, 0, 0), id="nan-quaternion"),
