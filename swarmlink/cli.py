@@ -9,7 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from swarmlink import scenario
-from swarmlink.errors import OutputError, ScenarioError, SwarmlinkError
+from swarmlink.adapters.mavlink.transport import parse_udp_url
+from swarmlink.errors import OutputError, ParameterError, ScenarioError, SwarmlinkError
 from swarmlink.reproduce.report import reproduce
 from swarmlink.run import run
 from swarmlink.run.folders import default_out
@@ -46,7 +47,12 @@ def _run(args: argparse.Namespace) -> int:
             seed=args.seed, mode=args.mode, units=args.units, speedup=args.speedup
         )
         pre = preflight(scn)
-    except ScenarioError as err:
+        if args.gcs and scn.mode != scenario.Mode.SITL:
+            raise ScenarioError(f"--gcs {args.gcs[0]}: ground stations fly with a sitl run's "
+                                "processes; add --mode sitl (fast mode has no sockets)")
+        for url in args.gcs:
+            parse_udp_url(url)
+    except (ScenarioError, ParameterError) as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
     for w in pre.warnings:
@@ -54,7 +60,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_out(scn)
     try:
         with stop_signals():
-            result = run(scn, out, progress=not args.quiet, force=args.force, checked=pre)
+            result = run(scn, out, progress=not args.quiet, force=args.force, checked=pre,
+                         gcs=args.gcs)
     except OutputError as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
@@ -101,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--units", type=int, default=None, help="override the number of units")
     run.add_argument("--speedup", type=float, default=None, help="override scenario.speedup (sitl)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--gcs", action="append", default=[], metavar="udp:HOST:PORT",
+                     help="sitl: stream every vehicle to this ground station and route its commands "
+                     "to the vehicle they address (repeatable; e.g. udp:127.0.0.1:14550)")
     run.add_argument("--force", action="store_true",
                      help="replace the --out folder when it holds an earlier run")
     run.set_defaults(func=_run)

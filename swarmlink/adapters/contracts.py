@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
@@ -80,6 +80,21 @@ def read_rejections(path: Path) -> dict[str, int] | None:
     """What a process's ``--counters`` file says it refused, by kind; None if missing or bad."""
     data = _read_json(Path(path))
     return None if data is None else _rejected(data)
+
+
+def read_control(path: Path) -> list[dict[str, Any]]:
+    """A SITL's ``--counters`` file: who flew it when (``hand_flown`` / ``handed_back`` events of
+    the vehicle's flight modes); none if the file is missing, bad, or has no such list."""
+    data = _read_json(Path(path))
+    changes = [] if data is None else data.get("control", [])
+    out = []
+    for c in changes if isinstance(changes, list) else []:
+        try:
+            out.append({"t_s": float(c["t_s"]), "event": str(c["event"]), "mode": str(c["mode"]),
+                        "by": int(c["by"])})
+        except (KeyError, TypeError, ValueError):
+            continue  # a malformed entry: the others still count
+    return out
 
 
 def _rejected(data: dict) -> dict[str, int] | None:

@@ -8,6 +8,8 @@ host (:mod:`swarmlink.parts.radio.host`) and the swarm hub (:mod:`swarmlink.part
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from swarmlink.adapters.mavlink.codec import signing_for
@@ -62,11 +64,12 @@ def hub_argv(scn: Scenario, bus: str, counters: str) -> list[str]:
 
 
 def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str, horizon_s: float,
-                 counters: str) -> list[str]:
+                 counters: str, also_out: Sequence[str] = ()) -> list[str]:
     """``swarmlink-sitl`` for unit k, lock-stepped: it waits for the orchestrator's SIM_STEP
     before it flies, so every unit is released at the same sim instant however long the
     processes took to start. Its clock is the orchestrator's alone (``out`` is where it streams
-    to and where the steps come from) and ends at ``horizon_s``."""
+    to and where the steps come from) and ends at ``horizon_s``. ``also_out``: more listeners
+    of its stream (the ground-station router)."""
     flags = {
         "--instance": k, "--port": 0, "--out": out, "--clock-from": out.removeprefix("udp:"),
         "--horizon-s": horizon_s, "--counters": counters, "--lat": st.lat_deg, "--lon": st.lon_deg,
@@ -75,7 +78,8 @@ def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str, horizon_s: f
         "--fdm-rate-hz": FDM_RATE_HZ,
     }  # fmt: skip
     return python_module("swarmlink.parts.vehicle", "--lockstep",
-                         *(x for kv in flags.items() for x in kv))
+                         *(x for kv in flags.items() for x in kv),
+                         *(x for url in also_out for x in ("--out", url)))
 
 
 def agent_argv(

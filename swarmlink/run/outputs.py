@@ -189,6 +189,14 @@ def summary(scn: Scenario, result: dict[str, Any], out_dir: Path, mode: str) -> 
             f"first at t = {net['first_t_s']} s; {again} (they held the formation meanwhile; "
             "outcome.json events)"
         )
+    for u in result.get("units", []):
+        for span in u.get("hand_flown", []):
+            until = "the end" if span["to_s"] is None else f"t = {span['to_s']} s"
+            lines.append(
+                f"  WARNING: unit {u['id']} was flown by ground station {span['by']} "
+                f"({', '.join(span['modes'])}) from t = {span['from_s']} s to {until}, out of "
+                "swarm control (outcome.json units[].hand_flown)"
+            )
     lines += _sitl_lines(result.get("sitl"))
     return "\n".join(lines)
 

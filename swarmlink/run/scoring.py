@@ -84,6 +84,8 @@ units; None for a process whose counters are missing. ``events``: what happened 
     }
     result["air_conflicts"] = conflicts
     result["events"] = merge_events(network_events(scn, rec), events)
+    for entry in units:
+        entry["hand_flown"] = hand_flown(result["events"], entry["id"])
     result["warnings"] = list(warnings)
     result["rejected"] = dict(rejected or {})
     if interrupted:
@@ -305,6 +307,24 @@ def merge_events(
 
     procs = [{**e, "unit": unit_of(str(e.get("process", "")))} for e in processes]
     return sorted([*procs, *network], key=lambda e: e["t_s"])
+
+
+def hand_flown(events: Sequence[dict[str, Any]], unit: int) -> list[dict[str, Any]]:
+    """The spans in which a ground station flew ``unit`` (docs/architecture.md, "A hand on one
+    glider"): ``from_s``, ``to_s`` (None: to the end), the station's system id and its modes."""
+    spans: list[dict[str, Any]] = []
+    for e in events:
+        if e.get("unit") != unit or e["event"] not in ("hand_flown", "handed_back"):
+            continue
+        open_span = spans[-1] if spans and spans[-1]["to_s"] is None else None
+        if e["event"] == "handed_back":
+            if open_span is not None:
+                open_span["to_s"] = e["t_s"]
+        elif open_span is None:
+            spans.append({"from_s": e["t_s"], "to_s": None, "by": e["by"], "modes": [e["mode"]]})
+        else:
+            open_span["modes"].append(e["mode"])
+    return spans
 
 
 def network_summary(events: Sequence[dict[str, Any]]) -> dict[str, Any] | None:

@@ -7,13 +7,15 @@ with the vehicles' sim time. This process steps every SITL to (wall since releas
 MAVLink SIM_STEP at ``STEP_HZ``, so the whole swarm shares one sim time and a slow start delays
 nobody's release; it records the vehicles' MAVLink (tlog) through the same
 :class:`~swarmlink.run.recording.StreamRecorder` fast mode uses; the radio host writes the CAN log
-at the source. A child that dies is recorded and the run goes on; on exit (or Ctrl-C) every child
-is stopped.
+at the source. With ground stations (``--gcs``) it also routes between them and the vehicles
+(:mod:`swarmlink.parts.router`). A child that dies is recorded and the run goes on; on exit (or
+Ctrl-C) every child is stopped.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,13 +29,15 @@ from swarmlink.adapters.contracts import (
     HubCounters,
     RadioCounters,
     read_agent_track,
+    read_control,
     read_rejections,
 )
 from swarmlink.adapters.mavlink.codec import SIGNING_ENV, Encoder, signing_for
 from swarmlink.adapters.mavlink.messages import sim_step
-from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.adapters.mavlink.transport import Address, UdpTransport, parse_udp_url
 from swarmlink.errors import ParameterError
 from swarmlink.parts.clock import WallClock
+from swarmlink.parts.router import GcsRouter
 from swarmlink.run import build
 from swarmlink.run.children import Supervisor
 from swarmlink.run.interrupts import signal_name
@@ -57,6 +61,7 @@ class Flight:
     listener: UdpTransport
     sitl_port: dict[int, int]  # unit -> its SITL's UDP port
     kill_at: dict[str, float] = field(default_factory=dict)  # child's name -> sim s to SIGKILL it
+    gcs: tuple[UdpTransport, GcsRouter] | None = None  # the ground-station port and its routes
     dead: set[int] = field(default_factory=set)
     t_s: float = 0.0
 
@@ -83,6 +88,7 @@ class Flight:
                 self._next_step = time.monotonic() + 1.0 / STEP_HZ
             self.listener.wait(LISTEN_S)
             self.stream.poll()
+            self._route()
             self._faults()
             progress(self.t_s, self.rec.landed_count())
             if self.rec.done(self.dead) or self.t_s >= self.scn.time_limit_s:
@@ -92,6 +98,14 @@ class Flight:
         for k, port in self.sitl_port.items():
             if k not in self.dead:
                 self.listener.send(self._enc.pack(sim_step(t_s, k + 1)), ("127.0.0.1", port))
+
+    def _route(self) -> None:
+        if self.gcs is None:
+            return
+        port, router = self.gcs
+        for data, source in port.drain(256):
+            for packet, dest in router.route(data, source):
+                port.send(packet, dest)
 
     def _faults(self) -> None:
         for name, t_kill in list(self.kill_at.items()):
@@ -107,16 +121,18 @@ class Flight:
 HORIZON_SLACK_S = 1.0  # the SITLs' clocks end this far past the time limit (the last step's)
 
 
-def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport) -> dict[int, int]:
+def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport,
+           gcs_port: UdpTransport | None = None) -> dict[int, int]:
     """Every child, in order; returns each unit's SITL port."""
     spec = remote_spec(int(sup.start("canbus", build.bus_argv()).ready["port"]))
     hub = sup.start("hub", build.hub_argv(scn, spec, str(out_dir / "hub.json")))
     hub_port = hub.ready.address("udp")[1]
     out = f"udp:127.0.0.1:{listener.local_address[1]}"
+    also = () if gcs_port is None else (f"udp:127.0.0.1:{gcs_port.local_address[1]}",)
     sitl_port = {}
     for k, st in enumerate(build.release_states(scn)):
         argv = build.vehicle_argv(k, st, out, scn.units.aircraft, scn.time_limit_s + HORIZON_SLACK_S,
-                                  str(out_dir / f"sitl-{k + 1}.json"))
+                                  str(out_dir / f"sitl-{k + 1}.json"), also)
         c = sup.start(f"sitl-{k + 1}", argv)
         sitl_port[k] = c.ready.address("udp")[1]
     for k, port in sitl_port.items():
@@ -134,24 +150,34 @@ def run_sitl(
     progress: bool = True,
     kill_at: dict[str, float] | None = None,
     warnings: Sequence[str] = (),
+    gcs: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Run ``scn`` as real processes. ``kill_at`` {child: sim s} SIGKILLs those children mid-run
     (fault injection for tests and drills), by the names ``outcome.json`` ``events`` gives them:
-    ``canbus``, ``hub``, ``radiohost``, ``sitl-N``, ``agent-N`` (N = unit id, from 1). Ctrl-C
-    during start-up re-raises (nothing flew); during the flight it stops the children, then
-    scores and writes what was recorded."""
+    ``canbus``, ``hub``, ``radiohost``, ``sitl-N``, ``agent-N`` (N = unit id, from 1). ``gcs``:
+    ground stations (``udp:HOST:PORT``) to stream every vehicle to and take commands from; the
+    vehicles' ports and the router's are printed on stderr at the release. Ctrl-C during start-up
+    re-raises (nothing flew); during the flight it stops the children, then scores and writes
+    what was recorded."""
+    stations: list[Address] = [parse_udp_url(u) for u in gcs]
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     key = scn.mavlink.signing_key  # to the children in their environment, never on a command line
     env = {**os.environ, SIGNING_ENV: key} if key and SIGNING_ENV not in os.environ else None
     sup = Supervisor(out_dir / "logs", env)
     rec = Recorder(out_dir, scn, can_log=False)  # the radio host writes can.blf at the source
     listener = UdpTransport()  # the SITLs' streams (--out), and where our SIM_STEPs come from
+    gcs_port = UdpTransport() if stations else None  # the SITLs' streams again, for the stations
     bar = Progress(scn, progress)
     flight: Flight | None = None
     interrupted: str | None = None
     try:
-        ports = _start(scn, out_dir, sup, listener)
-        flight = Flight(scn, sup, rec, listener, ports, dict(kill_at or {}))
+        ports = _start(scn, out_dir, sup, listener, gcs_port)
+        routes = None
+        if gcs_port is not None:
+            routes = gcs_port, GcsRouter({("127.0.0.1", p): k + 1 for k, p in ports.items()},
+                                         list(stations))
+        _announce(ports, gcs_port, stations)
+        flight = Flight(scn, sup, rec, listener, ports, dict(kill_at or {}), routes)
         flight.fly(bar)
     except KeyboardInterrupt as stop:
         if flight is None:
@@ -161,9 +187,23 @@ def run_sitl(
         bar.close()
         sup.stop_all()
         listener.close()
+        if gcs_port is not None:
+            gcs_port.close()
         rec.close()
     assert flight is not None  # any failure before the flight has raised
     return _score(scn, out_dir, rec, sup, flight, interrupted, warnings)
+
+
+def _announce(ports: dict[int, int], gcs_port: UdpTransport | None,
+              stations: Sequence[Address]) -> None:
+    """Where to watch the swarm live: each vehicle's own port (a station may talk to one
+    directly), and the router's, which streams them all under their system ids."""
+    listed = " ".join(f"{k + 1}:{p}" for k, p in ports.items())
+    print(f"swarmlink run: vehicles (system id:udp port on 127.0.0.1): {listed}", file=sys.stderr)
+    if gcs_port is not None:
+        to = ", ".join(f"udp:{h}:{p}" for h, p in stations)  # type: ignore[misc]
+        print(f"swarmlink run: ground stations: streaming every vehicle to {to}; stations may "
+              f"also send to udp:127.0.0.1:{gcs_port.local_address[1]}", file=sys.stderr)
 
 
 def _score(
@@ -179,6 +219,9 @@ def _score(
     radio = RadioCounters.read(out_dir / "radio.json", scn.n_units)
     rec.can_log.fill(radio)  # energy and packets, before scoring
     hub = HubCounters.read(out_dir / "hub.json", scn.n_units)
+    for k in range(scn.n_units):
+        for change in read_control(out_dir / f"sitl-{k + 1}.json"):
+            sup.events.append({**change, "process": f"sitl-{k + 1}"})
     rejected = {
         "sitl": sum_counts(read_rejections(out_dir / f"sitl-{k + 1}.json")
                            for k in range(scn.n_units)),

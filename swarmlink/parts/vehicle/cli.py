@@ -119,7 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def finish(loop: VehicleLoop) -> None:
         if args.counters:
-            write_json(Path(args.counters), {"rejected": loop.node.endpoint.rejections()})
+            ep = loop.node.endpoint
+            write_json(Path(args.counters), {"rejected": ep.rejections(),
+                                             "control": [c.event() for c in ep.control.changes]})
 
     return run_daemon("swarmlink-sitl", build, until=done, finish=finish)  # type: ignore[arg-type]
 
