@@ -40,10 +40,12 @@ def release_states(scn: Scenario) -> list[InitialState]:
 
 
 def vehicles(scn: Scenario, clock: Clock, outs: tuple[Address, ...]) -> list[SitlNode]:
-    """Every unit's SITL vehicle on ``clock``, streaming to ``outs`` as well as to its peers."""
+    """Every unit's SITL vehicle on ``clock``, streaming to ``outs`` as well as to its peers; its
+    sim time 0 is ``scn.start_utc`` (SYSTEM_TIME, the signing timestamps)."""
     return [
         make_node(st, clock, system_id=k + 1, aircraft=scn.units.aircraft,
-                  fdm_rate_hz=FDM_RATE_HZ, outs=outs, signing=signing_for(scn.mavlink.signing_key))
+                  fdm_rate_hz=FDM_RATE_HZ, outs=outs, unix_epoch_s=scn.start_utc.timestamp(),
+                  signing=signing_for(scn.mavlink.signing_key))
         for k, st in enumerate(release_states(scn))
     ]
 

@@ -53,6 +53,7 @@ class Recorder:
         self.out_dir = out_dir
         out_dir.mkdir(parents=True, exist_ok=True)
         self.n = scn.n_units
+        self.epoch_s = scn.start_utc.timestamp()  # tlog stamps of sim time (fast mode)
         signing = signing_for(scn.mavlink.signing_key)
         self.watch = [UnitWatch(DatagramParser(signing)) for _ in range(self.n)]
         self.tlog = open(out_dir / "flight.tlog", "wb") if scn.outputs.tlog else None
@@ -67,9 +68,9 @@ class Recorder:
 
     def vehicle(self, unit: int, data: bytes, t_s: float, stamp_s: float | None = None) -> None:
         """A datagram from unit ``unit``'s vehicle at sim time ``t_s`` (``stamp_s``: the tlog's
-        timestamp, the sim time by default)."""
+        timestamp in Unix seconds, by default the scenario's ``start_utc`` + sim time)."""
         w = self.watch[unit]
-        stamp = t_s if stamp_s is None else stamp_s
+        stamp = self.epoch_s + t_s if stamp_s is None else stamp_s
         for msg in w.parser.feed(data):
             self._tlog(bytes(msg.get_msgbuf()), stamp)
             kind = msg.get_type()
@@ -84,7 +85,7 @@ class Recorder:
 
     def setpoint(self, data: bytes, t_s: float) -> None:
         """A datagram an agent sent its vehicle (fast mode: sitl agents send theirs directly)."""
-        self._tlog(data, t_s)
+        self._tlog(data, self.epoch_s + t_s)
 
     def track(self, unit: int) -> Callable[[TickRecord], None]:
         """Where unit ``unit``'s agent puts its tick records in this process."""

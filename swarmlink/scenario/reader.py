@@ -17,6 +17,7 @@ from swarmlink.laws.geo import LocalFrame
 from swarmlink.laws.mac import MACS
 from swarmlink.scenario.schema import (
     DEFAULT_SOURCE,
+    DEFAULT_START_UTC,
     REF_SPEED_FRACTION,
     REQUIRED_WEIGHTS,
     WEIGHT_KEYS,
@@ -38,7 +39,7 @@ from swarmlink.scenario.values import Table, show
 
 _TOP_KEYS = ("scenario", "origin", "areas", "obstacles", "units", "controller", "radio", "outputs",
              "mavlink")
-_SCENARIO_KEYS = ("name", "seed", "mode", "speedup", "time_limit_s")
+_SCENARIO_KEYS = ("name", "seed", "mode", "speedup", "time_limit_s", "start_utc")
 _PLACEMENT_KEYS = ("center_m", "rotation_deg")
 _OBSTACLE_KEYS = SHAPE_SOURCES + _PLACEMENT_KEYS
 _AREA_KEYS = ("name", "units", *SHAPE_SOURCES, *_PLACEMENT_KEYS, "weights")
@@ -97,6 +98,7 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
         mode=Mode(scn.string("mode", Mode.FAST, choices=tuple(Mode))),
         speedup=scn.number("speedup", 3.0, gt=0),
         time_limit_s=scn.number("time_limit_s", 900.0, gt=0),
+        start_utc=scn.instant("start_utc", DEFAULT_START_UTC),
         origin=LocalFrame(
             origin.number("lat_deg", ge=-90, le=90),
             origin.number("lon_deg", ge=-180, le=180),

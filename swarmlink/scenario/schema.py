@@ -11,6 +11,7 @@ import importlib.util
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, is_dataclass, replace
+from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,9 @@ REQUIRED_WEIGHTS = ("k_A1", "k_A2", "k_R2", "k_M")  # k_F defaults to thesis_dam
 #: leaves the autopilot 20 % of airspeed to correct cross-track error).
 REF_SPEED_FRACTION = 0.8
 DEFAULT_SOURCE = "<default>"
+#: the instant fast mode's sim time 0 is dated at (tlog, SYSTEM_TIME) unless a scenario says:
+#: fixed, so that a seed's outputs stay byte-identical
+DEFAULT_START_UTC = datetime(2026, 1, 1, tzinfo=UTC)
 
 
 @dataclass(frozen=True)
@@ -154,6 +158,7 @@ class Scenario:
     mode: Mode
     speedup: float
     time_limit_s: float
+    start_utc: datetime  # fast mode's sim time 0 as a date (sitl mode's is the wall clock's)
     origin: LocalFrame
     areas: tuple[AreaSpec, ...]
     obstacles: tuple[ShapeSpec, ...]
@@ -417,6 +422,8 @@ def jsonable(value: Any) -> Any:
         return out
     if isinstance(value, float) and math.isinf(value):
         return "inf" if value > 0 else "-inf"
+    if isinstance(value, datetime):
+        return value.isoformat().replace("+00:00", "Z")
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, tuple | list):

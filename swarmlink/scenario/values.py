@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from datetime import UTC, datetime
 from typing import Any
 
 from swarmlink.errors import ScenarioError
@@ -68,6 +69,22 @@ class Table:
         if default is REQUIRED:
             raise self.error(key, "required key missing")
         return default
+
+    def instant(self, key: str, default: datetime) -> datetime:
+        """A moment in time: a TOML offset date-time (``2026-01-01T00:00:00Z``) or the same as a
+        string; one without an offset is refused, since a tlog's stamps are UTC."""
+        value = self.raw(key, default)
+        if isinstance(value, str):
+            try:
+                value = datetime.fromisoformat(value)
+            except ValueError:
+                raise self.error(key, f"expected an ISO 8601 date-time, got {show(value)}") from None
+        if not isinstance(value, datetime):
+            raise self.error(key, f"expected a date-time such as 2026-01-01T00:00:00Z, got "
+                             f"{show(value)}")
+        if value.tzinfo is None:
+            raise self.error(key, f"{value.isoformat()} has no UTC offset: add Z (UTC) or +HH:MM")
+        return value.astimezone(UTC)
 
     def number(
         self,

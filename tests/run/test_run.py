@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import can
@@ -68,6 +69,25 @@ def test_tlog_opens_with_pymavlink(default_run):
     assert kinds.get("GLOBAL_POSITION_INT", 0) > 1000
     assert kinds.get("SET_POSITION_TARGET_GLOBAL_INT", 0) > 1000
     assert touchdowns == 12 and "BAD_DATA" not in kinds
+
+
+def test_a_fast_tlog_is_dated_from_the_scenarios_start_utc(default_run, scenario_text):
+    """Sim time 0 is scenario.start_utc (2026-01-01T00:00:00Z by default) in the tlog's stamps
+    and in SYSTEM_TIME, so mavlogdump and MAVExplorer show dates, not 1970."""
+    out, _ = default_run
+    epoch = datetime(2026, 1, 1, tzinfo=UTC).timestamp()
+    mlog = mavutil.mavlink_connection(str(out / "flight.tlog"), dialect="common")
+    first = mlog.recv_match(type="GLOBAL_POSITION_INT")
+    assert epoch <= first._timestamp < epoch + 1.0
+    mlog = mavutil.mavlink_connection(str(out / "flight.tlog"), dialect="common")
+    st = mlog.recv_match(type="SYSTEM_TIME")
+    assert st.time_unix_usec / 1e6 == pytest.approx(epoch + st.time_boot_ms / 1e3, abs=1e-3)
+    # the recorder stamps a datagram when it takes it, at the next controller step (0.1 s)
+    assert 0 <= st._timestamp - st.time_unix_usec / 1e6 <= 0.1 + 1e-6
+    # another instant, as a TOML date-time with an offset: the same flight, dated then
+    scn = scenario.loads(scenario_text(start_utc="2009-03-01T09:30:00+10:00"), "s.toml")
+    assert scn.start_utc == datetime(2009, 2, 28, 23, 30, tzinfo=UTC)
+    assert scn.to_dict()["start_utc"] == "2009-02-28T23:30:00Z"
 
 
 def test_can_log_decodes_with_cantools(default_run):

@@ -69,6 +69,13 @@ BAD = [
     # a CCA threshold at the noise floor would never find the channel clear
     pytest.param(BASE + "[radio]\nmedium = { cca_dbm = -100.0 }\n", "radio.medium.cca_dbm",
                  "not above the noise floor", id="cca-floor"),
+    # a tlog's dates are UTC: a date-time without an offset, or none at all, is refused
+    pytest.param(BASE + "[scenario]\nstart_utc = 2026-01-01T00:00:00\n", "scenario.start_utc",
+                 "has no UTC offset: add Z", id="start-local"),
+    pytest.param(BASE + '[scenario]\nstart_utc = "yesterday"\n', "scenario.start_utc",
+                 "expected an ISO 8601 date-time, got 'yesterday'", id="start-str"),
+    pytest.param(BASE + "[scenario]\nstart_utc = 2026\n", "scenario.start_utc",
+                 "expected a date-time such as 2026-01-01T00:00:00Z, got 2026", id="start-int"),
     # the MAC is one of two
     pytest.param(BASE + '[radio]\nmac = "aloha"\n', "radio.mac", "expected one of csma, cdma",
                  id="mac-choice"),
@@ -228,6 +235,7 @@ def test_default_is_the_documented_scenario():
     scn = scenario.default()
     assert scn.source == "<default>" and (scn.name, scn.seed, scn.mode) == ("default", 1, "fast")
     assert (scn.speedup, scn.time_limit_s) == (3.0, 900.0)
+    assert scn.start_utc.isoformat() == "2026-01-01T00:00:00+00:00"
     assert scn.origin == LocalFrame(-37.80, 144.96, 30.0)
     assert scn.n_units == 12 and len(scn.areas) == 1 and scn.areas[0].weights is None
     shape = scn.areas[0].shape
@@ -248,7 +256,7 @@ def test_default_file_spells_every_key_out():
         resources.files("swarmlink").joinpath("data/default_scenario.toml").read_text("utf-8")
     )
     d = scenario.default().to_dict()
-    assert set(raw["scenario"]) == {"name", "seed", "mode", "speedup", "time_limit_s"}
+    assert set(raw["scenario"]) == {"name", "seed", "mode", "speedup", "time_limit_s", "start_utc"}
     for table in ("units", "controller", "radio", "outputs"):
         assert set(raw[table]) == set(d[table]), table
     assert set(raw["origin"]) == set(d["origin"])
@@ -260,7 +268,7 @@ def test_default_file_spells_every_key_out():
 def test_omitted_tables_take_the_default_files_values(tmp_path):
     bare = _loads(BASE, tmp_path).to_dict()
     full = scenario.default().to_dict()
-    for key in ("name", "seed", "mode", "speedup", "time_limit_s"):
+    for key in ("name", "seed", "mode", "speedup", "time_limit_s", "start_utc"):
         assert bare[key] == full[key], key
     for table in ("units", "radio", "outputs"):
         assert bare[table] == full[table], table
