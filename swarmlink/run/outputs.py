@@ -10,21 +10,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from swarmlink.adapters.contracts import TRACK_COLUMNS, TickRecord, write_json
-from swarmlink.laws.formation import Stage
-from swarmlink.parts.agent.config import guarded_areas
-from swarmlink.reproduce.plots import draw_areas
+from swarmlink.adapters.contracts import TRACK_COLUMNS, write_json
+from swarmlink.run.pictures import draw_all
 from swarmlink.run.recording import Recorder
 from swarmlink.run.scoring import KEEP_UP_RATIO, network_summary
 from swarmlink.scenario import Scenario, TrackFormat
 
 OUTPUT_FILES = (
-    "outcome.json", "tracks.csv", "tracks.parquet", "plot.png", "flight.tlog", "can.blf",
-    "hub.json", "radio.json",
+    "outcome.json", "tracks.csv", "tracks.parquet", "plot.png", "timeline.png", "animation.mp4",
+    "animation.gif", "flight.tlog", "can.blf", "hub.json", "radio.json",
 )  # fmt: skip
 
 
@@ -47,10 +43,10 @@ class Progress:
 
 
 def write_outputs(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> None:
+    """outcome.json first (what was recorded is safe), then the tracks and the pictures."""
     write_json(out_dir / "outcome.json", result, indent=2)
     write_tracks(scn, rec, out_dir)
-    if scn.outputs.plot:
-        plot(scn, rec, result, out_dir)
+    draw_all(scn, rec.tracks, result, out_dir)
 
 
 def write_tracks(scn: Scenario, rec: Recorder, out_dir: Path) -> Path:
@@ -86,65 +82,6 @@ def _release_text(scn: Scenario) -> str:
     if alt.min() == alt.max():
         return f"{alt.min():g} m"
     return f"{alt.min():g}–{alt.max():g} m, layers {scn.units.layer_m:g} m apart"
-
-
-def plot(scn: Scenario, rec: Recorder, result: dict[str, Any], out_dir: Path) -> Path:
-    """Area, stage-1 circle, glider paths, reference points, stage switch, touchdowns."""
-    fig = Figure(figsize=(8, 7), layout="constrained")
-    ax = fig.add_subplot(1, 1, 1)
-    draw_areas(
-        ax, scn.contours(), scn.obstacle_contours(),
-        [a.circle for a in guarded_areas(scn.formation_areas(), scn.controller.guard_m)],
-    )
-    _draw_paths(ax, rec.tracks)
-    z0 = scn.release_positions()
-    ax.plot(z0.real, z0.imag, "x", color="tab:blue", ms=7, label="release")
-    _draw_touchdowns(ax, result["units"])
-    m = result["metrics"]
-    ax.set_title(
-        f"{scn.name}: {m['units_deployed']} deployed, inside {m['inside_fraction']:.0%}, "
-        f"hex ratio {m['hex_ratio']}, PDR {m['packet_delivery_ratio']}"
-    )
-    ax.set_xlabel("x east [m]")
-    ax.set_ylabel("y north [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    path = out_dir / "plot.png"
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def _draw_paths(ax: Axes, tracks: list[tuple[int, TickRecord]]) -> None:
-    by_unit: dict[int, list[TickRecord]] = {}
-    for k, r in tracks:
-        by_unit.setdefault(k, []).append(r)
-    for n, (_, recs) in enumerate(sorted(by_unit.items())):
-        first = n == 0
-        z = np.array([r.z for r in recs])
-        ax.plot(z.real, z.imag, lw=0.6, color="tab:blue", alpha=0.6,
-                label="glider paths" if first else None)
-        zr = np.array([r.z_ref for r in recs])
-        ax.plot(zr.real, zr.imag, lw=0.8, ls="--", color="tab:orange", alpha=0.8,
-                label="reference points" if first else None)
-        at = [r for r in recs if r.stage == Stage.FORMATION][:1]  # where it entered stage 2
-        if at:
-            ax.plot(at[0].z.real, at[0].z.imag, "o", color="tab:red", ms=4,
-                    label="stage switch" if first else None)
-
-
-def _draw_touchdowns(ax: Axes, units: list[dict[str, Any]]) -> None:
-    td = [(u["touchdown"]["x_m"], u["touchdown"]["y_m"], u["inside"]) for u in units
-          if u["touchdown"]]
-    if td:
-        x, y, ins = map(np.array, zip(*td, strict=True))
-        ax.plot(x[ins], y[ins], "o", color="black", ms=6, label="touchdown (inside)")
-        if (~ins).any():
-            ax.plot(x[~ins], y[~ins], "o", mfc="none", mec="tab:red", ms=8, mew=2,
-                    label="touchdown (outside)")
-    for k, u in enumerate(u for u in units if u["lost"]):
-        ax.plot(u["release"]["x_m"], u["release"]["y_m"], "+", color="tab:red", ms=12, mew=2,
-                label="lost unit (released here)" if k == 0 else None)
 
 
 def _files(out_dir: Path) -> list[str]:

@@ -53,7 +53,7 @@ _CONTROLLER_KEYS = (
     "guard_m",
 )  # fmt: skip
 _RADIO_KEYS = ("law", "mac", "R_t_dbm", "packet_loss", "range_m", "medium")
-_OUTPUTS_KEYS = ("tracks", "tlog", "can_log", "plot")
+_OUTPUTS_KEYS = ("tracks", "tlog", "can_log", "plot", "animation")
 _MAVLINK_KEYS = ("signing_key",)
 
 
@@ -204,6 +204,7 @@ def _outputs(t: Table) -> OutputsSpec:
         tlog=t.boolean("tlog", True),
         can_log=t.boolean("can_log", True),
         plot=t.boolean("plot", True),
+        animation=t.boolean("animation", False),
     )
 
 

@@ -134,7 +134,8 @@ class OutputsSpec:
     tracks: TrackFormat
     tlog: bool
     can_log: bool
-    plot: bool
+    plot: bool  # plot.png and timeline.png
+    animation: bool = False  # animation.mp4 (ffmpeg) or .gif (Pillow): slow, so off by default
 
 
 @dataclass(frozen=True)
