@@ -17,6 +17,7 @@ from swarmlink.run.folders import default_out
 from swarmlink.run.interrupts import signal_name, signal_number, stop_signals
 from swarmlink.run.outputs import summary
 from swarmlink.run.preflight import check, preflight
+from swarmlink.run.replay import replay
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -78,6 +79,23 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    """Exit 2 on a bad argument or a folder without a tlog; 128 + n when signal n stopped it."""
+    try:
+        stations = [parse_udp_url(u) for u in args.gcs]
+        with stop_signals():
+            done = replay(Path(args.dir), stations, args.speed)
+    except (ParameterError, OutputError) as err:
+        print(f"swarmlink replay: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as stop:
+        print(f"swarmlink replay: stopped by {signal_name(stop)}", file=sys.stderr)
+        return 128 + signal_number(stop)
+    print(f"swarmlink replay: {done.messages} messages of {done.vehicles} vehicles "
+          f"({done.span_s:.1f} s of flight at ×{args.speed:g}) to {', '.join(args.gcs)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarmlink", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -114,6 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="replace the --out folder when it holds an earlier run")
     run.set_defaults(func=_run)
+    rp = sub.add_parser("replay", help="play a recorded run's vehicles to ground stations")
+    rp.add_argument("dir", help="a run folder (with flight.tlog), either mode's")
+    rp.add_argument("--gcs", action="append", required=True, metavar="udp:HOST:PORT",
+                    help="station to play to (repeatable; e.g. udp:127.0.0.1:14550)")
+    rp.add_argument("--speed", type=float, default=1.0, help="recorded seconds per wall second")
+    rp.set_defaults(func=_replay)
     chk = sub.add_parser("check", help="validate a scenario file and print its summary")
     chk.add_argument(
         "file", nargs="?", default=None, help="scenario TOML (default: the embedded one)"
