@@ -276,6 +276,25 @@ def read_agent_track(path: Path) -> tuple[list[TickRecord], int]:
     return rows, bad
 
 
+def read_tracks(path: Path) -> list[tuple[int, TickRecord]]:
+    """A run's ``tracks.csv`` as (unit index, record): what the pictures draw, so a finished run
+    can be drawn again. The file has no reference velocity nor switch rule: those read 0 and ""."""
+    out = []
+    with open(path, newline="") as fh:
+        for n, row in enumerate(csv.DictReader(fh), start=2):
+            try:
+                out.append((int(row["unit"]) - 1, TickRecord(
+                    float(row["t"]), complex(float(row["x"]), float(row["y"])), float(row["alt"]),
+                    complex(float(row["vx"]), float(row["vy"])),
+                    complex(float(row["ref_x"]), float(row["ref_y"])), 0j, int(row["stage"]),
+                    SetpointKind(row["setpoint"]), int(row["peers_known"]),
+                    int(row["peers_heard"]),
+                )))  # fmt: skip
+            except (KeyError, TypeError, ValueError) as err:
+                raise ProtocolError(f"{path}: line {n}: not a tracks.csv row ({err})") from err
+    return out
+
+
 def _tick_record(row: dict[str, str]) -> TickRecord:
     f = {k: float(row[k]) for k in AGENT_TRACK_COLUMNS if k not in _TEXT_COLUMNS}
     switched_by = row["switched_by"]

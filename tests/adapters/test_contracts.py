@@ -16,6 +16,7 @@ from swarmlink.adapters.contracts import (
     TickRecord,
     announce,
     read_agent_track,
+    read_tracks,
 )
 from swarmlink.errors import ProtocolError
 
@@ -91,3 +92,19 @@ def test_agent_track_rows_round_trip_and_a_cut_row_is_counted(tmp_path):
     rows, bad = read_agent_track(p)
     assert len(rows) == 4 and bad == 1
     assert read_agent_track(tmp_path / "none.csv") == ([], 0)
+
+
+def test_a_runs_tracks_csv_reads_back_for_drawing_and_a_bad_row_is_named(tmp_path):
+    p = tmp_path / "tracks.csv"
+    p.write_text(
+        "t,unit,lat,lon,alt,x,y,vx,vy,stage,setpoint,ref_x,ref_y,peers_known,peers_heard\n"
+        "0.125,2,-37.8,144.96,250.5,-800.0,30.0,12.0,0.5,1,position,-790.0,31.0,3,4\n"
+    )
+    ((k, r),) = read_tracks(p)
+    assert k == 1 and (r.t_s, r.z, r.alt_m, r.v, r.z_ref) == (0.125, -800 + 30j, 250.5, 12 + 0.5j,
+                                                             -790 + 31j)
+    assert (r.stage, r.setpoint, r.peers_known, r.peers_heard) == (1, SetpointKind.POSITION, 3, 4)
+    with open(p, "a") as fh:
+        fh.write("0.25,2,-37.8,144.96,oops\n")
+    with pytest.raises(ProtocolError, match=r"tracks\.csv: line 3: not a tracks\.csv row"):
+        read_tracks(p)

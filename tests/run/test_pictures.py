@@ -62,19 +62,3 @@ def test_the_film_shows_the_swarm_moving_and_its_radio_links(short_run, tmp_path
             first = im.convert("RGB").tobytes()
             im.seek(7)
             assert im.convert("RGB").tobytes() != first  # the swarm moved
-
-
-@pytest.mark.slow
-def test_the_default_run_writes_timeline_and_animation(tmp_path: Path) -> None:
-    scn = scenario.default()
-    scn = dataclasses.replace(scn, outputs=dataclasses.replace(scn.outputs, animation=True))
-    from swarmlink.run.fast import run_fast
-
-    run_fast(scn, tmp_path, progress=False)
-    suffix, _ = pictures.animation_writer()
-    assert (tmp_path / "plot.png").exists() and (tmp_path / "timeline.png").exists()
-    film = tmp_path / f"animation{suffix}"
-    assert film.stat().st_size > 100_000
-    if suffix == ".gif":
-        with Image.open(film) as im:
-            assert im.n_frames > 100

@@ -13,12 +13,20 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
+from PIL import Image
 from pymavlink import mavutil
 
 from swarmlink import scenario
 from swarmlink.adapters.can import decode
-from swarmlink.adapters.contracts import HubCounters, RadioCounters, SetpointKind, TickRecord
+from swarmlink.adapters.contracts import (
+    HubCounters,
+    RadioCounters,
+    SetpointKind,
+    TickRecord,
+    read_tracks,
+)
 from swarmlink.laws import metrics
+from swarmlink.run import pictures
 from swarmlink.run.fast import FastSwarm, run_fast
 from swarmlink.run.outputs import summary
 from swarmlink.run.recording import Recorder
@@ -88,6 +96,23 @@ def test_a_fast_tlog_is_dated_from_the_scenarios_start_utc(default_run, scenario
     scn = scenario.loads(scenario_text(start_utc="2009-03-01T09:30:00+10:00"), "s.toml")
     assert scn.start_utc == datetime(2009, 2, 28, 23, 30, tzinfo=UTC)
     assert scn.to_dict()["start_utc"] == "2009-02-28T23:30:00Z"
+
+
+def test_the_default_run_is_drawn_and_its_folder_holds_its_film(default_run, tmp_path):
+    """plot.png and timeline.png come with every run; the film is off by default (it takes
+    longer than the run), and the folder holds what it needs: tracks.csv, can.blf, outcome.json.
+    Cut to 24 frames here (a test's time); ``animation = true`` draws the whole run's 240."""
+    out, result = default_run
+    assert (out / "plot.png").exists() and (out / "timeline.png").exists()
+    assert not any(out.glob("animation.*"))
+    tracks = read_tracks(out / "tracks.csv")
+    assert {k for k, _ in tracks} == set(range(12))
+    film = pictures.animate(scenario.default(), tracks, result, out / "can.blf", tmp_path,
+                            frames_max=24)
+    assert film.stat().st_size > 100_000
+    if film.suffix == ".gif":  # no ffmpeg: Pillow's GIF, whose frames we can count
+        with Image.open(film) as im:
+            assert im.n_frames == 24
 
 
 def test_can_log_decodes_with_cantools(default_run):
