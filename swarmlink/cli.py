@@ -18,6 +18,7 @@ from swarmlink.run.interrupts import signal_name, signal_number, stop_signals
 from swarmlink.run.outputs import summary
 from swarmlink.run.preflight import check, preflight
 from swarmlink.run.replay import replay
+from swarmlink.run.sweep import parse_seeds, parse_set, sweep
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -79,6 +80,23 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    """Exit 2 when the grid cannot be read (nothing ran), 1 when a run failed, else 0."""
+    try:
+        res = sweep(Path(args.file) if args.file else None, parse_seeds(args.seeds),
+                    [parse_set(s) for s in args.set], Path(args.out), args.workers,
+                    args.scheduler, progress=not args.quiet)
+    except ScenarioError as err:
+        print(f"swarmlink sweep: {err}", file=sys.stderr)
+        return 2
+    print(f"swarmlink sweep: {len(res.rows)} runs ({res.ran} run now, {res.skipped} already "
+          f"there, {res.failed} failed) -> {' '.join(str(f) for f in res.files)}")
+    for r in res.rows:
+        if r["status"] != "ok":
+            print(f"  FAILED {r['run']}: {r['error']}", file=sys.stderr)
+    return 1 if res.failed else 0
+
+
 def _replay(args: argparse.Namespace) -> int:
     """Exit 2 on a bad argument or a folder without a tlog; 128 + n when signal n stopped it."""
     try:
@@ -132,6 +150,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="replace the --out folder when it holds an earlier run")
     run.set_defaults(func=_run)
+    sw = sub.add_parser("sweep", help="run a scenario over seeds and swept keys on dask")
+    sw.add_argument("file", nargs="?", default=None, help="scenario TOML (default: the embedded one)")
+    sw.add_argument("--seeds", default="1", help="seeds: N, N-M or a comma list (e.g. 1-100)")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",
+                    help="sweep a scenario key over values (repeatable; e.g. units.alt_m=200,300)")
+    sw.add_argument("--out", default="runs/sweep", help="sweep folder (a rerun skips finished runs)")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="workers of the embedded cluster on 127.0.0.1 (default: one per core)")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="an existing dask scheduler to run on instead")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_sweep)
     rp = sub.add_parser("replay", help="play a recorded run's vehicles to ground stations")
     rp.add_argument("dir", help="a run folder (with flight.tlog), either mode's")
     rp.add_argument("--gcs", action="append", required=True, metavar="udp:HOST:PORT",

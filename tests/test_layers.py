@@ -26,7 +26,9 @@ MAY_IMPORT = {
 }
 PARTS = ("vehicle", "radio", "agent", "hub")  # each meets the others only over MAVLink or CAN
 SHARED_BY_PARTS = ("clock", "daemon", "ratelog")  # what every part's loop and endpoint use
-LATE_IMPORTS_ALLOWED = {"pandas"}  # optional (the [parquet] extra), imported where it is needed
+#: pandas: optional (the [parquet] extra), imported where it is needed; dask: only a sweep needs
+#: dask.distributed, a second to import, which every other command would pay
+LATE_IMPORTS_ALLOWED = {"pandas", "dask"}
 #: the pytest plugin is imported at every pytest start where swarmlink is installed: its fixtures
 #: import the components they start when first used
 LATE_IMPORTS_IN = {"swarmlink/testing/plugin.py"}

@@ -17,7 +17,7 @@ switch time, for the orchestrator and the agents alike).
 """
 
 from swarmlink.errors import ScenarioError
-from swarmlink.scenario.reader import default, load, loads
+from swarmlink.scenario.reader import default, from_dict, load, loads
 from swarmlink.scenario.schema import (
     AreaSpec,
     ControllerSpec,
@@ -35,5 +35,5 @@ from swarmlink.scenario.shapes import ShapeKind, ShapeSpec
 __all__ = [
     "AreaSpec", "ControllerSpec", "Mode", "Output", "OutputsSpec", "RadioSpec", "ReleasePattern",
     "Scenario", "ScenarioError", "ShapeKind", "ShapeSpec", "TrackFormat", "UnitsSpec",
-    "default", "load", "loads",
+    "default", "from_dict", "load", "loads",
 ]  # fmt: skip

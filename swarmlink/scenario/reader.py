@@ -11,6 +11,7 @@ import re
 import tomllib
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from swarmlink.errors import ScenarioError
 from swarmlink.laws.geo import LocalFrame
@@ -78,14 +79,25 @@ def load(path: str | Path) -> Scenario:
 
 def default() -> Scenario:
     """The embedded default: 12 gliders released in a line into an Appendix-I area."""
-    text = resources.files("swarmlink").joinpath("data/default_scenario.toml").read_text("utf-8")
-    return loads(text, source=DEFAULT_SOURCE)
+    return loads(default_text(), source=DEFAULT_SOURCE)
+
+
+def default_text() -> str:
+    """The embedded default scenario file's text."""
+    return resources.files("swarmlink").joinpath("data/default_scenario.toml").read_text("utf-8")
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Scenario:
     """Validate TOML text; ``base_dir`` (default: the working directory) resolves shape paths."""
+    return from_dict(parse_toml(text, source), source, base_dir)
+
+
+def from_dict(data: dict[str, Any], source: str = "<dict>",
+              base_dir: Path | None = None) -> Scenario:
+    """Validate a parsed scenario (what TOML gives: tables as dicts), as :func:`loads` does; a
+    sweep sets keys in it before it is read."""
     base = Path.cwd() if base_dir is None else Path(base_dir)
-    top = Table(source, "", _toml(text, source), _TOP_KEYS)
+    top = Table(source, "", data, _TOP_KEYS)
     scn = top.table("scenario", _SCENARIO_KEYS, required=False)
     origin = top.table("origin", ("lat_deg", "lon_deg", "alt_m"))
     areas = top.array_of_tables("areas", _AREA_KEYS, required=True)
@@ -117,7 +129,7 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
     return scenario
 
 
-def _toml(text: str, source: str) -> dict:
+def parse_toml(text: str, source: str) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

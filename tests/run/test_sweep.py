@@ -1,0 +1,115 @@
+"""``swarmlink sweep`` on dask.distributed: an embedded LocalCluster, and a real ``dask scheduler``
+and ``dask worker`` on 127.0.0.1; one row per run, a rerun skips what is done, a bad key stops the
+sweep before anything runs, a failed run is a row that says why."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from swarmlink.errors import ScenarioError
+from swarmlink.run.sweep import parse_seeds, parse_set, sweep
+
+
+@pytest.fixture
+def tiny(tmp_path: Path, scenario_text) -> Path:
+    """Two gliders released 40 m up beside the area: a run of about 3 s."""
+    f = tmp_path / "tiny.toml"
+    f.write_text(scenario_text(units="2", alt_m="40.0", freeze_alt_m="10.0",
+                               release_center_m="[-150.0, 0.0]", time_limit_s="200.0"))
+    return f
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_seeds_and_sets_parse_as_a_user_writes_them() -> None:
+    assert parse_seeds("1-3,7,2") == [1, 2, 3, 7]
+    assert parse_set("units.alt_m=200,300.5") == ("units.alt_m", [200, 300.5])
+    assert parse_set('radio.mac=csma,"cdma"') == ("radio.mac", ["csma", "cdma"])
+    for bad in ("3-1", "x", "-2"):
+        with pytest.raises(ScenarioError, match="--seeds"):
+            parse_seeds(bad)
+    with pytest.raises(ScenarioError, match="expected KEY=V1,V2"):
+        parse_set("units.alt_m")
+
+
+def test_a_sweep_on_the_embedded_cluster_has_one_row_per_run_and_resumes(tiny, tmp_path) -> None:
+    out = tmp_path / "sweep"
+    res = sweep(tiny, [1], [parse_set("units.alt_m=40,60")], out, workers=2, progress=False)
+    assert (res.ran, res.skipped, res.failed) == (2, 0, 0)
+    rows = _rows(out / "results.csv")
+    assert [(r["units.alt_m"], r["seed"]) for r in rows] == [("40", "1"), ("60", "1")]
+    assert all(r["status"] == "ok" and float(r["inside_fraction"]) >= 0 for r in rows)
+    # every metric under outcome.json's names, as that run's outcome has it
+    first = json.loads((out / "runs" / rows[0]["run"] / "outcome.json").read_text())
+    assert set(first["metrics"]) <= set(rows[0]) and rows[0]["hex_ratio"] == str(
+        first["metrics"]["hex_ratio"])
+    assert first["scenario"]["units"]["alt_m"] == 40.0 and first["scenario"]["seed"] == 1
+    assert (out / "summary.png").stat().st_size > 10_000 and (out / "results.parquet").exists()
+    stamp = (out / "runs" / rows[0]["run"] / "outcome.json").stat().st_mtime_ns
+    again = sweep(tiny, [1, 2], [parse_set("units.alt_m=40,60")], out, workers=2,
+                  progress=False)
+    assert (again.ran, again.skipped) == (2, 2) and len(_rows(out / "results.csv")) == 4
+    assert (out / "runs" / rows[0]["run"] / "outcome.json").stat().st_mtime_ns == stamp
+
+
+def test_a_wrong_key_stops_the_sweep_before_anything_runs(tiny, tmp_path) -> None:
+    r = subprocess.run([sys.executable, "-m", "swarmlink", "sweep", str(tiny), "--set",
+                        "units.alt_mm=40,60", "--out", str(tmp_path / "s"), "--quiet"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "units.alt_mm: unknown key; did you mean 'alt_m'?" in r.stderr
+    assert not (tmp_path / "s").exists()
+    r = subprocess.run([sys.executable, "-m", "swarmlink", "sweep", str(tiny), "--set",
+                        "units.units=40", "--out", str(tmp_path / "s"), "--quiet"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "units.units" in r.stderr
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
+    """``dask scheduler`` and ``dask worker`` as a user starts them for a cluster, on 127.0.0.1;
+    the sweep connects with --scheduler and the worker runs every run."""
+    bin_dir = Path(sys.executable).parent
+    sched = subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1",
+                              "--port", "0", "--no-dashboard"], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+    worker = None
+    try:
+        address, seen = None, []
+        end = time.monotonic() + 60
+        while address is None and time.monotonic() < end:
+            line = sched.stdout.readline()
+            seen.append(line)
+            m = re.search(r"Scheduler at:\s+(tcp://127\.0\.0\.1:\d+)", line)
+            address = m.group(1) if m else None
+        assert address, "".join(seen)
+        worker = subprocess.Popen([str(bin_dir / "dask"), "worker", address, "--nworkers", "1",
+                                   "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        r = subprocess.run([sys.executable, "-m", "swarmlink", "sweep", str(tiny), "--seeds",
+                            "1-2", "--scheduler", address, "--out", str(tmp_path / "s"),
+                            "--quiet"], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert "2 runs (2 run now, 0 already there, 0 failed)" in r.stdout
+        assert [row["seed"] for row in _rows(tmp_path / "s" / "results.csv")] == ["1", "2"]
+    finally:
+        for p in (worker, sched):
+            if p is not None:
+                p.terminate()
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+        if sched.stdout is not None:
+            sched.stdout.close()
