@@ -18,9 +18,11 @@ from swarmlink.run import run
 from swarmlink.run.interrupts import Interrupted, signal_name, stop_signals
 
 DEFAULT = (Path(scenario.__file__).parent.parent / "data" / "default_scenario.toml").read_text()
-#: released at 0.5 m: every unit lands within 3 s of sim time, so a whole run takes a second
-QUICK = DEFAULT.replace("alt_m = 260.0", "alt_m = 0.5").replace("freeze_alt_m = 15.0",
-                                                               "freeze_alt_m = 0.2")
+#: released at 0.5 m, all at one height: every unit lands within 3 s of sim time, so a whole
+#: run takes a second (with the default's 15 m altitude layers the top unit flew 200 s)
+QUICK = (DEFAULT.replace("alt_m = 260.0", "alt_m = 0.5").replace("freeze_alt_m = 15.0",
+                                                                "freeze_alt_m = 0.2")
+         .replace("layer_m = 15.0", "layer_m = 0.0"))
 
 
 @pytest.fixture

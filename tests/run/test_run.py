@@ -157,7 +157,8 @@ def test_parquet_tracks_without_pyarrow_are_refused_on_load(
 
 
 def test_fast_mode_is_byte_identical_for_a_seed(tmp_path: Path, small_scenario):
-    scn = small_scenario()
+    # the first 90 s of three units: every part has run (gathering, radio, hub) by then
+    scn = small_scenario(units="3", time_limit_s="90.0")
     run_fast(scn, tmp_path / "a", progress=False)
     run_fast(scn, tmp_path / "b", progress=False)
     assert (tmp_path / "a" / "outcome.json").read_bytes() == (tmp_path / "b" / "outcome.json").read_bytes()
