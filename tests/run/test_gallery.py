@@ -1,7 +1,8 @@
 """The scenario gallery (``scenarios/``) flown in fast mode, seed 1, against what the README promises.
 
 The 100-unit swarm is left to ``scripts/gallery.py``: in fast mode it takes longer than the whole
-test budget (README, "Scenario gallery").
+test budget (README, "Scenario gallery"). The 34-unit ``thesis_34`` (6 min, more than the five others
+together) is checked by ``scripts/thesis34.py``, with its figures in the README.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pytest
 from swarmlink import scenario
 
 GALLERY = Path(__file__).resolve().parents[2] / "scenarios"
-IN_TESTS = ("c_shape", "l_shape", "strip", "two_areas", "two_obstacles", "thesis_34")
+IN_TESTS = ("c_shape", "l_shape", "strip", "two_areas", "two_obstacles")
 
 
 @pytest.fixture(scope="module")
@@ -31,13 +32,13 @@ def gallery(tmp_path_factory) -> dict[str, dict]:
                        check=True, timeout=1500)
         return stem, json.loads((folder / "outcome.json").read_text())
 
-    longest_first = sorted(IN_TESTS, key=lambda stem: stem != "thesis_34")  # 6 min of the ~13
-    with ThreadPoolExecutor(2) as pool:  # two cores: the long one beside the five short ones
-        return dict(pool.map(fly, longest_first))
+    with ThreadPoolExecutor(2) as pool:  # two cores
+        return dict(pool.map(fly, IN_TESTS))
 
 
 def test_the_gallery_holds_every_scenario_the_readme_shows():
-    assert sorted(p.stem for p in GALLERY.glob("*.toml")) == sorted((*IN_TESTS, "swarm_100"))
+    assert sorted(p.stem for p in GALLERY.glob("*.toml")) == sorted(
+        (*IN_TESTS, "thesis_34", "swarm_100"))
     for path in GALLERY.glob("*.toml"):
         assert scenario.load(path).n_units >= 10, path  # each one loads and is a swarm
 
@@ -59,14 +60,3 @@ def test_a_gallery_scenario_lands_inside_and_apart_on_the_ground_and_in_the_air(
 def test_a_gallery_scenario_spreads_near_the_best_placement(gallery, stem):
     m = gallery[stem]["metrics"]
     assert m["cvt_ratio"] <= 1.3 and m["hex_ratio"] >= 0.6  # the gallery's promise (README)
-
-
-@pytest.mark.slow
-def test_the_thesis_34_unit_swarm_switches_stage_and_spreads(gallery):
-    """§4.5.1's 34 units and weights as gliders from a ring 2.2 km out at 400 m: the stage switch
-    happens on evidence, before the fallback, and the spread reaches hex 0.65 (under the thesis'
-    all-on-air CDMA medium it delivered 0.41 of the packets and reached 0.53)."""
-    result = gallery["thesis_34"]
-    m = result["metrics"]
-    assert m["stage_switch_t_s"] is not None and m["stage_switch_t_s"] < m["switch_by_s"]
-    assert m["inside_fraction"] == 1.0 and m["hex_ratio"] >= 0.65
