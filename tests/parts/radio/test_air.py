@@ -33,6 +33,15 @@ def _reports(frames) -> dict[tuple[int, int], str]:
     return {(f["transmitter"], f["receiver"]): f["delivered"] for f in map(decode, frames)}
 
 
+def _rounds(air: Air, a: int, b: int, n: int):
+    """``n`` rounds 0.1 s apart in which radios ``a`` and ``b`` queue a 127-byte packet at the
+    same instant; yields each round's reports, {(transmitter, receiver): verdict}."""
+    for k in range(n):
+        air.on_frame(_tx(a, k % 256, psdu=127), k * 0.1)
+        air.on_frame(_tx(b, k % 256, psdu=127), k * 0.1)
+        yield _reports(air.tick(k * 0.1 + 0.05))
+
+
 def test_a_packet_is_judged_once_it_has_left_the_air() -> None:
     air = _air([[0, 0], [100, 0], [0, 100]])
     assert air.on_frame(_tx(1, 1), 0.0) == []  # handed to the MAC, not on air yet
@@ -47,13 +56,8 @@ def test_hidden_terminals_collide_at_the_radio_between_them() -> None:
     so both find the channel clear; at 2, halfway, their packets arrive equally strong."""
     air = _air([[0, 0], [3000, 0], [6000, 0]])
     collided = clean = 0
-    for k in range(200):
-        t = k * 0.1
-        air.on_frame(_tx(1, k % 256, psdu=127), t)
-        air.on_frame(_tx(3, k % 256, psdu=127), t)
-        got = _reports(air.tick(t + 0.05))
-        both = got[(1, 2)] == got[(3, 2)] == "lost"
-        collided += both
+    for got in _rounds(air, 1, 3, 200):
+        collided += got[(1, 2)] == got[(3, 2)] == "lost"
         clean += got[(1, 2)] == got[(3, 2)] == "delivered"
     # two 4.3 ms packets, each 0–7 backoffs of 0.32 ms: they overlap nearly every time; the few
     # that do not are heard. (At 2, neither is ever heard alone through the other: SINR ≈ 0 dB.)
@@ -69,12 +73,7 @@ def test_a_more_sensitive_cca_turns_hidden_terminals_into_deferring_ones() -> No
     with pytest.raises(ParameterError, match="cca_dbm"):
         _air([[0, 0], [1, 0]], replace(SWARM, cca_dbm=-100.0))
     air = _air([[0, 0], [3000, 0], [6000, 0]], replace(SWARM, cca_dbm=-99.0))
-    collided = 0
-    for k in range(200):
-        air.on_frame(_tx(1, k % 256, psdu=127), k * 0.1)
-        air.on_frame(_tx(3, k % 256, psdu=127), k * 0.1)
-        got = _reports(air.tick(k * 0.1 + 0.05))
-        collided += got[(1, 2)] == got[(3, 2)] == "lost"
+    collided = sum(got[(1, 2)] == got[(3, 2)] == "lost" for got in _rounds(air, 1, 3, 200))
     assert collided / 200 == pytest.approx(1 / 8, abs=0.07)
 
 
@@ -90,24 +89,13 @@ def test_carrier_sense_defers_to_frames_too_faint_for_the_energy_threshold(cca_m
     from dataclasses import replace
 
     air = _air([[0, 0], [750, 0], [1500, 0]], replace(SWARM, cca_mode=cca_mode))
-    collided = 0
-    for k in range(400):
-        air.on_frame(_tx(1, k % 256, psdu=127), k * 0.1)
-        air.on_frame(_tx(3, k % 256, psdu=127), k * 0.1)
-        got = _reports(air.tick(k * 0.1 + 0.05))
-        collided += got[(1, 2)] == got[(3, 2)] == "lost"
+    collided = sum(got[(1, 2)] == got[(3, 2)] == "lost" for got in _rounds(air, 1, 3, 400))
     assert collided / 400 == pytest.approx(expected, abs=0.07)  # 400 draws: σ ≈ 0.024
 
 
 def test_a_radio_that_hears_its_neighbour_defers_instead_of_colliding() -> None:
     air = _air([[0, 0], [50, 0], [25, 40]])
-    lost = 0
-    for k in range(200):
-        t = k * 0.1
-        air.on_frame(_tx(1, k % 256, psdu=127), t)
-        air.on_frame(_tx(2, k % 256, psdu=127), t)
-        got = _reports(air.tick(t + 0.05))
-        lost += got[(1, 3)] == "lost" or got[(2, 3)] == "lost"
+    lost = sum(got[(1, 3)] == "lost" or got[(2, 3)] == "lost" for got in _rounds(air, 1, 2, 200))
     # only when both draw the same backoff slot (1 in 8) do they both find the channel clear
     assert lost / 200 == pytest.approx(1 / 8, abs=0.07)
 
@@ -115,10 +103,7 @@ def test_a_radio_that_hears_its_neighbour_defers_instead_of_colliding() -> None:
 def test_a_radio_on_air_hears_nothing_else() -> None:
     air = _air([[0, 0], [50, 0]])
     deaf = 0
-    for k in range(100):
-        air.on_frame(_tx(1, k % 256, psdu=127), k * 0.1)
-        air.on_frame(_tx(2, k % 256, psdu=127), k * 0.1)
-        got = _reports(air.tick(k * 0.1 + 0.05))
+    for got in _rounds(air, 1, 2, 100):
         overlapped = got[(1, 2)] == got[(2, 1)] == "lost"
         deaf += overlapped
         assert overlapped or got[(1, 2)] == got[(2, 1)] == "delivered"
