@@ -35,7 +35,7 @@ from swarmlink.errors import ScenarioError
 from swarmlink.run import run
 from swarmlink.run.preflight import preflight
 from swarmlink.scenario import Mode, Scenario, from_dict
-from swarmlink.scenario.reader import default_text, parse_toml
+from swarmlink.scenario.reader import default_text, parse_toml, read_text
 from swarmlink.scenario.schema import DEFAULT_SOURCE
 
 FIXED_COLUMNS = ("seed", "status", "error", "run")
@@ -53,11 +53,8 @@ class Source:
     def read(cls, file: Path | None) -> Source:
         if file is None:
             return cls(parse_toml(default_text(), DEFAULT_SOURCE), DEFAULT_SOURCE, str(Path.cwd()))
-        try:
-            text = Path(file).read_text(encoding="utf-8")
-        except OSError as err:
-            raise ScenarioError(f"{file}: cannot read scenario file ({err.strerror or err})") from err
-        return cls(parse_toml(text, str(file)), str(file), str(Path(file).resolve().parent))
+        return cls(parse_toml(read_text(file), str(file)), str(file),
+                   str(Path(file).resolve().parent))
 
     def scenario(self, values: Sequence[tuple[str, Any]], seed: int) -> Scenario:
         data = copy.deepcopy(self.data)

@@ -67,14 +67,17 @@ LAYER_PER_D0 = 1.5
 
 def load(path: str | Path) -> Scenario:
     """Read and validate a scenario file; relative shape paths are relative to its folder."""
-    p = Path(path)
+    return loads(read_text(path), source=str(path), base_dir=Path(path).resolve().parent)
+
+
+def read_text(path: str | Path) -> str:
+    """A scenario file's text; what keeps it from being read is a ScenarioError naming it."""
     try:
-        text = p.read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read scenario file ({err.strerror or err})") from err
     except UnicodeDecodeError as err:
         raise ScenarioError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from err
-    return loads(text, source=str(path), base_dir=p.resolve().parent)
 
 
 def default() -> Scenario:
