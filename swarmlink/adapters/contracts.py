@@ -82,19 +82,20 @@ def read_rejections(path: Path) -> dict[str, int] | None:
     return None if data is None else _rejected(data)
 
 
-def read_control(path: Path) -> list[dict[str, Any]]:
+def read_control(path: Path) -> tuple[list[dict[str, Any]], int]:
     """A SITL's ``--counters`` file: who flew it when (``hand_flown`` / ``handed_back`` events of
-    the vehicle's flight modes); none if the file is missing, bad, or has no such list."""
+    the vehicle's flight modes), and how many entries were unreadable; none if the file is
+    missing, bad, or has no such list."""
     data = _read_json(Path(path))
     changes = [] if data is None else data.get("control", [])
-    out = []
+    out, bad = [], 0
     for c in changes if isinstance(changes, list) else []:
         try:
             out.append({"t_s": float(c["t_s"]), "event": str(c["event"]), "mode": str(c["mode"]),
                         "by": int(c["by"])})
         except (KeyError, TypeError, ValueError):
-            continue  # a malformed entry: the others still count
-    return out
+            bad += 1  # the others still count; the caller says how many did not
+    return out, bad
 
 
 def _rejected(data: dict) -> dict[str, int] | None:

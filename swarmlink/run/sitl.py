@@ -220,8 +220,10 @@ def _score(
     rec.can_log.fill(radio)  # energy and packets, before scoring
     hub = HubCounters.read(out_dir / "hub.json", scn.n_units)
     for k in range(scn.n_units):
-        for change in read_control(out_dir / f"sitl-{k + 1}.json"):
-            sup.events.append({**change, "process": f"sitl-{k + 1}"})
+        changes, bad = read_control(out_dir / f"sitl-{k + 1}.json")
+        sup.events.extend({**change, "process": f"sitl-{k + 1}"} for change in changes)
+        if bad:
+            sup.record(flight.t_s, f"sitl-{k + 1}", "unreadable mode changes", count=bad)
     rejected = {
         "sitl": sum_counts(read_rejections(out_dir / f"sitl-{k + 1}.json")
                            for k in range(scn.n_units)),

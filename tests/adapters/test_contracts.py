@@ -16,6 +16,7 @@ from swarmlink.adapters.contracts import (
     TickRecord,
     announce,
     read_agent_track,
+    read_control,
     read_tracks,
 )
 from swarmlink.errors import ProtocolError
@@ -108,3 +109,11 @@ def test_a_runs_tracks_csv_reads_back_for_drawing_and_a_bad_row_is_named(tmp_pat
         fh.write("0.25,2,-37.8,144.96,oops\n")
     with pytest.raises(ProtocolError, match=r"tracks\.csv: line 3: not a tracks\.csv row"):
         read_tracks(p)
+
+
+def test_a_sitls_mode_changes_read_back_and_a_bad_entry_is_counted(tmp_path):
+    p = tmp_path / "sitl-3.json"
+    good = {"t_s": 20.5, "event": "hand_flown", "mode": "GUIDED", "by": 255}
+    p.write_text(json.dumps({"rejected": {}, "control": [good, {"t_s": "soon"}]}))
+    assert read_control(p) == ([good], 1)
+    assert read_control(tmp_path / "none.json") == ([], 0)
