@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import shutil
 from collections import defaultdict
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -103,13 +102,14 @@ def plot(scn: Scenario, tracks: list[tuple[int, TickRecord]], result: dict[str, 
 
 
 def _touchdowns(ax: Axes, units: list[dict[str, Any]]) -> None:
-    first_in = first_out = True
+    first_in = first_out = first_lost = True
     for u in units:
         td = u["touchdown"]
         if td is None:
             if u["lost"]:
                 ax.plot(u["release"]["x_m"], u["release"]["y_m"], "+", color="tab:red", ms=12,
-                        mew=2, label="lost unit (released here)")
+                        mew=2, label="lost unit (released here)" if first_lost else None)
+                first_lost = False
             continue
         x, y = td["x_m"], td["y_m"]
         if u["inside"]:
@@ -165,7 +165,7 @@ def timeline(scn: Scenario, tracks: list[tuple[int, TickRecord]], result: dict[s
         for span in u.get("hand_flown", []):
             end = span["to_s"] if span["to_s"] is not None else t_end
             ax_stage.broken_barh([(span["from_s"], end - span["from_s"])],
-                                 (u["id"] - 0.5 + 0.6, 0.8), facecolor="none", edgecolor="black",
+                                 (u["id"] - 0.4, 0.8), facecolor="none", edgecolor="black",
                                  hatch="///", lw=0.8)
     ax_alt.set_ylabel("altitude above ground [m]")
     ax_alt.set_title(title(scn, result), fontsize=10)
@@ -278,15 +278,14 @@ def animate(scn: Scenario, tracks: list[tuple[int, TickRecord]], result: dict[st
 
 
 def draw_all(scn: Scenario, tracks: list[tuple[int, TickRecord]], result: dict[str, Any],
-             out_dir: Path, can_log: Path | None = None) -> list[Path]:
-    """Every picture the scenario's ``[outputs]`` asks for."""
+             out_dir: Path) -> list[Path]:
+    """Every picture the scenario's ``[outputs]`` asks for; the film's links come from the run's
+    CAN log (both modes write it to ``out_dir/can.blf``)."""
     out = []
     if scn.outputs.plot:
         out.append(plot(scn, tracks, result, out_dir / "plot.png"))
         out.append(timeline(scn, tracks, result, out_dir / "timeline.png"))
     if scn.outputs.animation and tracks:
-        out.append(animate(scn, tracks, result, can_log or out_dir / "can.blf", out_dir))
+        out.append(animate(scn, tracks, result, out_dir / "can.blf", out_dir))
     return out
 
-
-__all__: Sequence[str] = ("animate", "draw_all", "plot", "timeline", "title")
