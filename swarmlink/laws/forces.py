@@ -255,6 +255,31 @@ def inter_member(
     return out
 
 
+def unit_inter_member(
+    z_i: complex,
+    i: int,
+    peers: np.ndarray,
+    peer_ids: np.ndarray,
+    k_m: float,
+    d_0: float = 0.0,
+    d_c: float = np.inf,
+    gap_min_m: float = GAP_MIN_M,
+) -> complex:
+    """F̃_M on unit i alone (4.4.1, 4.4.8) from ``peers`` (complex, the units ``peer_ids``), the
+    row of :func:`inter_member` one agent needs, without its N×N blocks; a coincident peer pushes
+    +x on the lower index, as there."""
+    d = z_i - peers
+    r = np.abs(d)
+    keep = r < d_c
+    d, r, ids = d[keep], r[keep], peer_ids[keep]
+    coincident = r == 0
+    if coincident.any():
+        d = np.where(coincident, np.where(ids > i, 1.0, -1.0), d)
+        r = np.where(coincident, 1.0, r)
+    gap = np.maximum(r - d_0, gap_min_m)
+    return complex(np.sum(d * (k_m / (r * gap * gap))))
+
+
 def _known(
     known: np.ndarray, known_mask: np.ndarray | None, n: int
 ) -> tuple[np.ndarray, np.ndarray]:

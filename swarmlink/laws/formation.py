@@ -23,6 +23,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from enum import IntEnum, StrEnum
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -30,6 +31,8 @@ import numpy.typing as npt
 from swarmlink.errors import ParameterError
 from swarmlink.laws import forces
 from swarmlink.laws.contour import Contour
+
+_Z = TypeVar("_Z", np.ndarray, complex)  # a swarm's positions, or one unit's
 
 
 class Stage(IntEnum):
@@ -203,11 +206,7 @@ class Formation:
         §9.1): at ``t_s`` (time since release) ≥ ``switch_by_s`` a unit switches on its own. Freeze
         is entered swarm-wide when any active unit is at or below ``freeze_alt_m``.
         """
-        act = self.active
-        if self.freeze_alt_m is not None and alt_m is not None and not self.frozen:
-            if np.any(np.asarray(alt_m)[act] <= self.freeze_alt_m):
-                self.frozen = True
-                self.stage[:] = Stage.FROZEN
+        self._enter_freeze(alt_m)
         if known is not None and known_mask is None:
             known_mask = np.ones(known.shape, bool)
         new_stage = self.stage.copy()
@@ -219,28 +218,55 @@ class Formation:
                 cand = np.intersect1d(cand, rows)
             if cand.size == 0:
                 continue
-            centre, radius = area.circle
             if known is None:  # full knowledge: one swarm-wide decision for the area
+                centre, radius = area.circle
                 if np.all(np.abs(z[members] - centre) <= radius):
                     self._switch(new_stage, cand, SwitchRule.EVIDENCE)
                 elif late:
                     self._switch(new_stage, cand, SwitchRule.FALLBACK)
                 continue
             for i in cand:
-                mask = np.array(known_mask[i], bool) & members
-                mask[i] = True
                 pos = np.array(known[i], dtype=np.complex128)
                 pos[i] = z[i]
-                heard_stage2 = np.any(self.stage[mask] >= Stage.FORMATION)
-                quorum = mask.sum() >= self.switch_quorum * members.sum()
-                inside = np.all(np.abs(pos[mask] - centre) <= radius)
-                if heard_stage2:
-                    self._switch(new_stage, [i], SwitchRule.HEARD)
-                elif quorum and inside:
-                    self._switch(new_stage, [i], SwitchRule.EVIDENCE)
-                elif late:
-                    self._switch(new_stage, [i], SwitchRule.FALLBACK)
+                rule = self._decide(i, pos, known_mask[i], members, area.circle, late)
+                if rule is not None:
+                    self._switch(new_stage, [i], rule)
         self.stage = new_stage
+
+    def unit_update_stage(self, i: int, view: np.ndarray, alt_m: np.ndarray,
+                          known: np.ndarray, t_s: float | None = None) -> None:
+        """:meth:`update_stage` for unit i alone on its own view: ``view`` (N,) is where it
+        believes every unit is (its own entry its own position), ``known`` (N,) which of them it
+        knows. What one agent decides each tick, without the N×N arrays of the swarm-wide call."""
+        self._enter_freeze(alt_m)
+        a = int(self.assignment[i])
+        if a < 0 or self.stage[i] != Stage.COHESIVE:
+            return
+        late = t_s is not None and t_s >= self.switch_by_s
+        rule = self._decide(i, view, known, self.assignment == a, self.areas[a].circle, late)
+        if rule is not None:
+            self._switch(self.stage, [i], rule)
+
+    def _enter_freeze(self, alt_m: npt.ArrayLike | None) -> None:
+        """Freeze swarm-wide once any active unit is at or below ``freeze_alt_m`` (§4.4.2)."""
+        if self.freeze_alt_m is not None and alt_m is not None and not self.frozen:
+            if np.any(np.asarray(alt_m)[self.active] <= self.freeze_alt_m):
+                self.frozen = True
+                self.stage[:] = Stage.FROZEN
+
+    def _decide(self, i: int, pos: np.ndarray, known: np.ndarray, members: np.ndarray,
+                circle: tuple[complex, float], late: bool) -> SwitchRule | None:
+        """Whether unit i of stage 1 switches, on where it believes the units are (``pos``, its
+        own entry its own position) and which it knows: the rule of :meth:`update_stage`."""
+        mask = np.asarray(known, bool) & members
+        mask[i] = True
+        centre, radius = circle
+        if np.any(self.stage[mask] >= Stage.FORMATION):
+            return SwitchRule.HEARD
+        quorum = mask.sum() >= self.switch_quorum * members.sum()
+        if quorum and np.all(np.abs(pos[mask] - centre) <= radius):
+            return SwitchRule.EVIDENCE
+        return SwitchRule.FALLBACK if late else None
 
     def _switch(self, stage: np.ndarray, units: npt.ArrayLike, rule: SwitchRule) -> None:
         for i in np.asarray(units, dtype=int).ravel():
@@ -324,7 +350,14 @@ class Formation:
             out += forces.inter_member(z, p.k_M, p.d_0, p.d_c, known=known, known_mask=peer_mask)[
                 idx
             ]
-        stage = self.stage[idx]
+        return out + self._contour_forces(area, zi, self.stage[idx])
+
+    @staticmethod
+    def _contour_forces(area: Area, zi: np.ndarray, stage: np.ndarray) -> np.ndarray:
+        """The area's pull and push on units at ``zi`` in ``stage``: F_A1 in stage 1 (4.2.11),
+        F̃_A2 + F_R2 after (4.4.5, 4.2.13)."""
+        p = area.params
+        out = np.zeros(zi.size, dtype=np.complex128)
         s1 = stage == Stage.COHESIVE
         if s1.any():
             centre, _ = area.circle
@@ -338,10 +371,34 @@ class Formation:
             out[s2] += forces.contour_repulsion(zi[s2], area.contour, p.k_R2, n)
         return out
 
+    def unit_control(self, i: int, view: np.ndarray, v_i: complex, heard: np.ndarray) -> complex:
+        """u_i for unit i alone on its own view (4.2.9, 4.2.10): ``view`` (N,) is where it believes
+        every unit is (its own entry its own position), ``heard`` (N,) which of them count for F_M.
+        :meth:`control`'s row i with ``known[i] = view``, without its N×N arrays: what one agent
+        evaluates each tick. The stage latch is :meth:`unit_update_stage`'s."""
+        a = int(self.assignment[i])
+        if a < 0:
+            return 0j
+        area = self.areas[a]
+        p = area.params
+        zi = forces._check_z(view[i : i + 1])
+        u = 0j
+        if not self.frozen:
+            mask = np.asarray(heard, bool) & self.active
+            mask[i] = False
+            peers = np.flatnonzero(mask)
+            u += forces.unit_inter_member(zi[0], i, forces._check_z(view[peers], "view"), peers,
+                                          p.k_M, p.d_0, p.d_c)
+            u += complex(self._contour_forces(area, zi, self.stage[i : i + 1])[0])
+        u -= p.k_F * complex(v_i)
+        for obs in self.obstacles:
+            u += complex(forces.obstacle(zi, obs, p.k_O)[0])
+        if abs(u) > p.F_max:
+            u *= p.F_max / abs(u)
+        return u
 
-def integrate(
-    z: np.ndarray, v: np.ndarray, u: np.ndarray, m: float | np.ndarray, dt_s: float
-) -> tuple[np.ndarray, np.ndarray]:
+
+def integrate(z: _Z, v: _Z, u: _Z, m: float | np.ndarray, dt_s: float) -> tuple[_Z, _Z]:
     """One step of m z̈ = u (3.1.2) by semi-implicit (symplectic) Euler: v += u/m·dt, then z += v·dt.
 
     First order, but it keeps the damped oscillator's energy decay right; stable while

@@ -107,7 +107,7 @@ class LocalFrame:
             r[2][0] * dx + r[2][1] * dy + r[2][2] * dz,
         )
 
-    def _point_to_local(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple:
+    def point_to_local(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple:
         """:meth:`to_local` of one point, floats in and out: to_geodetic's Newton steps."""
         return self._rotate(*_geodetic2ecef_point(lat_deg, lon_deg, alt_m))
 
@@ -127,7 +127,7 @@ class LocalFrame:
         )
         if target[0].ndim == 0:  # one point: the same steps in floats (numpy costs per call)
             te, tn, tu = (float(v) for v in target)
-            local = self._point_to_local
+            local = self.point_to_local
         else:
             te, tn, tu = target
             local = self.to_local

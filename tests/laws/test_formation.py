@@ -118,3 +118,52 @@ def test_the_fallback_switch_is_off_unless_asked_and_fires_at_switch_by_s():
     assert g.switched_by == {0: SwitchRule.FALLBACK, 1: SwitchRule.HEARD}
     with pytest.raises(ParameterError, match="switch_by_s=nan"):
         Formation.single(CIRCLE, P, 2, switch_by_s=float("nan"))
+
+
+def _swarm_views(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A random swarm about CIRCLE (some units outside, two coincident) and who hears whom."""
+    z = rng.normal(0, 80, n) + 1j * rng.normal(0, 80, n)
+    z[3] = z[2]  # coincident: the deterministic push apart
+    v = rng.normal(0, 3, n) + 1j * rng.normal(0, 3, n)
+    heard = rng.random((n, n)) < 0.7
+    return z, v, heard
+
+
+@pytest.mark.parametrize("stage", [Stage.COHESIVE, Stage.FORMATION])
+def test_a_units_own_row_is_the_swarm_wide_laws_row(stage):
+    """unit_control on one unit's view is control's row for that unit (known[i] = its view):
+    F_M with a range limit and d_0, both stages, an obstacle and the saturation."""
+    rng = np.random.default_rng(7)
+    n = 9
+    obstacle = Contour.appendix_i(2, 1, 0.0, 15, K=200, center=40 + 40j)
+    p = P.with_(d_0=5.0, d_c=150.0, k_AC=50.0, k_O=1e5, F_max=80.0)
+    for trial in range(5):
+        z, v, heard = _swarm_views(rng, n)
+        f = Formation([Area(CIRCLE, p)], np.zeros(n, int), obstacles=[obstacle])
+        f.stage[:] = stage
+        f.remove_units([n - 1])
+        whole = f.control(z, v, known=np.broadcast_to(z, (n, n)).copy(), known_mask=heard,
+                          update=False)
+        for i in range(n):
+            own = f.unit_control(i, z, v[i], heard[i])
+            assert own == pytest.approx(whole[i], rel=1e-12, abs=1e-12), (trial, i)
+        assert whole[n - 1] == 0 and f.unit_control(n - 1, z, v[n - 1], heard[n - 1]) == 0
+
+
+def test_a_units_own_stage_latch_is_the_swarm_wide_rule_for_it():
+    rng = np.random.default_rng(3)
+    n = 8
+    for trial in range(20):
+        z = rng.normal(0, 60, n) + 1j * rng.normal(0, 60, n)
+        alt = rng.uniform(50, 400, n)
+        known = rng.random(n) < 0.8
+        stages = rng.choice([Stage.COHESIVE, Stage.FORMATION], n, p=[0.8, 0.2])
+        kw = dict(switch_quorum=0.7, switch_by_s=100.0, freeze_alt_m=60.0)
+        whole, own = Formation.single(CIRCLE, P, n, **kw), Formation.single(CIRCLE, P, n, **kw)
+        whole.stage[:] = own.stage[:] = stages
+        t = float(rng.uniform(0, 150))
+        whole.update_stage(z, alt, np.broadcast_to(z, (n, n)).copy(),
+                           np.broadcast_to(known, (n, n)).copy(), [0], t)
+        own.unit_update_stage(0, z, alt, known, t)
+        assert own.stage.tolist() == whole.stage.tolist(), trial
+        assert own.switched_by == whole.switched_by and own.frozen == whole.frozen

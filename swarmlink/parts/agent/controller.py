@@ -105,6 +105,7 @@ class Controller:
         self.v_ref = 0j
         self.landed = False
         self._last_step_s: float | None = None  # when the reference last moved
+        self._geodetic_last: tuple[complex, float, float] | None = None
 
     @property
     def stage(self) -> int:
@@ -209,16 +210,13 @@ class Controller:
         the centre, onto every other unit doing the same. The stage latch still runs, on what the
         unit holds, so the fallback switch and the freeze come as they would."""
         self.v_ref = 0j
-        z, alt, _, known, _ = self._arrays(peer_z)
+        z, alt, known, _ = self._arrays(peer_z)
         self._update_stage(z, alt, known, now_s)
 
     def _update_stage(self, z: np.ndarray, alt: np.ndarray, known: np.ndarray,
                       now_s: float) -> None:
         """The stage latch for this unit on every peer it knows, held ones included (§9.1)."""
-        n = self.n_units
-        self.form.update_stage(z, alt, np.broadcast_to(z, (n, n)).copy(),
-                               np.broadcast_to(known, (n, n)).copy(), [self.cfg.unit],
-                               self._since_release(now_s))
+        self.form.unit_update_stage(self.cfg.unit, z, alt, known, self._since_release(now_s))
 
     def _since_release(self, now_s: float) -> float:
         return now_s - (now_s if self.released_s is None else self.released_s)
@@ -235,8 +233,8 @@ class Controller:
 
     def _arrays(
         self, peer_z: dict[int, PeerPoint]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(z, alt, v, known, heard) of the swarm as this unit knows it, its own row its
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(z, alt, known, heard) of the swarm as this unit knows it, its own row its
         reference; ``known`` masks every peer counted, ``heard`` those heard within
         ``peer_age_limit_s``. The peers' stages as they said them, and a switch heard of latched
         (§9, rule 2: a unit of its area that it heard say stage ≥ 2 has switched, whether or not
@@ -247,37 +245,33 @@ class Controller:
         alt = np.full(n, np.inf)
         known = np.zeros(n, bool)
         heard = np.zeros(n, bool)
-        for j, (zj, alt_j, fresh) in peer_z.items():
-            z[j], alt[j], known[j], heard[j] = zj, alt_j, True, fresh
+        if peer_z:  # one fancy-indexed store per array: element stores cost per call
+            idx = list(peer_z)
+            zj, alt_j, fresh = zip(*peer_z.values(), strict=True)
+            z[idx], alt[idx], known[idx], heard[idx] = zj, alt_j, True, fresh
         z[i], alt[i] = self.z_ref, self.own.alt_m
-        v = np.zeros(n, np.complex128)
-        v[i] = self.v_ref
-        mine = self.cfg.assignment[i]
+        assignment, stage = self.cfg.assignment, self.form.stage
+        mine, stages = assignment[i], stage.tolist()
         for j, st in self.peer_stage.items():  # what the others said of their stage
-            if self.form.stage[j] == Stage.COHESIVE:
-                self.form.stage[j] = st
-            if (st >= Stage.FORMATION and self.cfg.assignment[j] == mine
-                    and self.form.stage[i] == Stage.COHESIVE):
-                self.form.stage[i] = Stage.FORMATION
+            if stages[j] == Stage.COHESIVE:
+                stage[j] = stages[j] = st
+            if st >= Stage.FORMATION and assignment[j] == mine and stages[i] == Stage.COHESIVE:
+                stage[i] = stages[i] = Stage.FORMATION
                 self.form.switched_by[i] = SwitchRule.HEARD
-        return z, alt, v, known, heard
+        return z, alt, known, heard
 
     def _step_reference(self, peer_z: dict[int, PeerPoint], dt: float, now_s: float) -> None:
         """One step of m z̈ = u for the reference. The stage latch judges every peer it knows,
         held ones at their last points (§9.1); F_M only those heard within peer_age_limit_s: a
         held point may be seconds stale, and repelling from where a neighbour was put units of
         the 34-unit gallery run closer than d_0 on the ground (docs/theory.md §17)."""
-        n, i = self.n_units, self.cfg.unit
-        z, alt, v, known, heard = self._arrays(peer_z)
+        i = self.cfg.unit
+        z, alt, known, heard = self._arrays(peer_z)
         assert self.z_ref is not None
         self._update_stage(z, alt, known, now_s)
-        u = self.form.control(
-            z, v, alt_m=alt, known=np.broadcast_to(z, (n, n)).copy(),
-            known_mask=np.broadcast_to(heard, (n, n)).copy(), rows=[i], update=False,
-        )[i]  # fmt: skip
+        u = self.form.unit_control(i, z, self.v_ref, heard)
         m = self.cfg.areas[self.cfg.assignment[i]].params.m
-        _, vr = integrate(np.array([self.z_ref]), np.array([self.v_ref]), np.array([u]), m, dt)
-        v_new = complex(vr[0])
+        _, v_new = integrate(self.z_ref, self.v_ref, u, m, dt)
         cap = self.cfg.controller.ref_speed_max_m_s
         if abs(v_new) > cap:
             v_new *= cap / abs(v_new)
@@ -315,8 +309,12 @@ class Controller:
                               type_mask=POSITION_AND_VELOCITY, time_boot_ms=self.own.time_boot_ms)
 
     def _geodetic(self, z: complex) -> tuple[float, float]:
-        lat, lon, _ = self.cfg.frame.to_geodetic(z.real, z.imag, 0.0)
-        return float(lat), float(lon)
+        """(lat, lon) of a local point; the last one is kept, as the setpoint and the reference
+        told the peers are the same point each tick."""
+        if self._geodetic_last is None or self._geodetic_last[0] != z:
+            lat, lon, _ = self.cfg.frame.to_geodetic(z.real, z.imag, 0.0)
+            self._geodetic_last = (z, float(lat), float(lon))
+        return self._geodetic_last[1], self._geodetic_last[2]
 
 
 def _wrap(a: float) -> float:
