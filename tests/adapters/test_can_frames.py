@@ -157,3 +157,43 @@ def test_radio_position_carries_the_thesis_release_altitudes(alt_m: float) -> No
 def test_dbc_version_names_the_frame_layout() -> None:
     """Version 2: RADIO_TX carries psdu_bytes, RADIO_LINK exists, RADIO_POSITION's z reaches 12 km."""
     assert database().version == "swarmlink radio 2"
+
+
+def _signal_values(name: str) -> st.SearchStrategy[dict]:
+    """Any valid physical values of frame ``name``: choice names, or numbers on the DBC's steps."""
+    fields = {}
+    for sig in database().get_message_by_name(name).signals:
+        if sig.choices:
+            fields[sig.name] = st.sampled_from([str(v) for v in sig.choices.values()])
+        else:
+            lo = round((sig.minimum - sig.offset) / sig.scale)
+            hi = round((sig.maximum - sig.offset) / sig.scale)
+            fields[sig.name] = st.integers(lo, hi).map(
+                lambda raw, s=sig: raw * s.scale + s.offset)
+    return st.fixed_dictionaries(fields)
+
+
+@given(st.sampled_from([m.name for m in database().messages]).flatmap(
+    lambda name: st.tuples(st.just(name), _signal_values(name))))
+def test_compiled_codec_packs_the_bytes_cantools_packs(case) -> None:
+    name, values = case
+    ours = encode(name, 9, **values).data
+    assert bytes(ours) == database().get_message_by_name(name).encode(values, strict=True)
+
+
+@given(st.binary(min_size=8, max_size=8), st.sampled_from([m.name for m in database().messages]))
+def test_compiled_codec_unpacks_what_cantools_unpacks(data: bytes, name: str) -> None:
+    theirs = database().get_message_by_name(name).decode(data, decode_choices=True)
+    try:
+        f = decode(can.Message(arbitration_id=frame_id(name, 9), is_extended_id=True, data=data))
+    except ProtocolError:  # out of range or no known choice: cantools decodes what we refuse
+        return
+    assert dict(f.signals) == {k: str(v) if not isinstance(v, int | float) else v
+                               for k, v in theirs.items()}
+
+
+def test_encode_names_missing_and_unknown_signals() -> None:
+    with pytest.raises(ParameterError, match=r"RADIO_LINK from node 1: .*missing \['seq'\]"):
+        encode("RADIO_LINK", 1, peer=3, peer_seq=200, lqi=107, rssi_dbm=-71.0)
+    with pytest.raises(ParameterError, match=r"unknown \['volume'\]"):
+        encode("RADIO_LINK", 1, seq=7, peer=3, peer_seq=200, lqi=107, rssi_dbm=-71.0, volume=11)

@@ -1,4 +1,5 @@
-"""The radio layer's CAN frames: one DBC shipped in the package, encoded and decoded by cantools.
+"""The radio layer's CAN frames: one DBC shipped in the package, read by cantools, its layouts
+compiled once (:class:`_Codec`) for encoding and decoding.
 
 Every frame is a 29-bit extended ID laid out like DroneCAN: priority (bits 28–26), message type
 (bits 25–8), 0 (bit 7), source node ID (bits 6–0), so two nodes never send different data under one
@@ -106,12 +107,72 @@ def frame_id(name: str, node_id: int) -> int:
     return _message(name).frame_id | node_id
 
 
+class _Codec:
+    """One DBC message's layout compiled once: each signal's bit field and cantools' own
+    conversion object, so a frame packs and unpacks in a loop over its signals instead of through
+    cantools' general machinery (a seventh of fast mode's time went there). The same checks as
+    ``Message.encode(strict=True)``: every signal given, known choices, values within the DBC
+    range (to cantools' tolerance of a millionth of a step); tested byte for byte against it."""
+
+    def __init__(self, msg: DbcMessage):
+        self.name, self.length = msg.name, msg.length
+        self.names = frozenset(s.name for s in msg.signals)
+        self.signals = []
+        for sig in msg.signals:
+            assert sig.byte_order == "little_endian", f"{msg.name}.{sig.name}: big-endian"
+            conv = sig.conversion
+            tol = abs(conv.scale) * 1e-6
+            self.signals.append((
+                sig.name, sig.start, sig.length, sig.is_signed, conv,
+                None if sig.minimum is None else sig.minimum - tol,
+                None if sig.maximum is None else sig.maximum + tol,
+                {str(v): int(k) for k, v in conv.choices.items()} if conv.choices else None,
+            ))  # fmt: skip
+
+    def encode(self, values: Mapping[str, float | str]) -> bytes:
+        if values.keys() != self.names:
+            missing, extra = sorted(self.names - values.keys()), sorted(values.keys() - self.names)
+            raise ValueError(f"signals missing {missing}, unknown {extra}")
+        x = 0
+        for name, start, length, _, conv, lo, hi, inverse in self.signals:
+            v = values[name]
+            if isinstance(v, str):
+                if inverse is None or v not in inverse:
+                    raise ValueError(f'invalid value for signal "{name}": "{v}"')
+                raw = inverse[v]
+            else:
+                raw = conv.numeric_scaled_to_raw(v)
+                if not (conv.choices and raw in conv.choices) and (
+                    (lo is not None and v < lo) or (hi is not None and v > hi)
+                ):
+                    raise ValueError(f'signal "{name}" = {v} outside the DBC range')
+            x |= (int(raw) & ((1 << length) - 1)) << start
+        return x.to_bytes(self.length, "little")
+
+    def decode(self, data: bytes) -> dict[str, object]:
+        """Physical values; a choice's name where the raw value has one (cantools' NamedSignalValue)."""
+        x = int.from_bytes(data, "little")
+        out: dict[str, object] = {}
+        for name, start, length, signed, conv, *_ in self.signals:
+            raw = (x >> start) & ((1 << length) - 1)
+            if signed and raw >> (length - 1):
+                raw -= 1 << length
+            out[name] = conv.raw_to_scaled(raw, True)
+        return out
+
+
+@functools.cache
+def _codec(name: str) -> _Codec:
+    return _Codec(_message(name))
+
+
 def encode(name: str, node_id: int, timestamp: float = 0.0, **signals: float | str) -> can.Message:
-    """A python-can Message of DBC frame ``name`` from ``node_id``; values checked by cantools."""
-    msg = _message(name)
+    """A python-can Message of DBC frame ``name`` from ``node_id``; values checked as cantools'
+    strict encode checks them."""
+    codec = _codec(name)
     try:
-        data = msg.encode(signals, strict=True)
-    except (cantools.database.EncodeError, KeyError, ValueError) as err:
+        data = codec.encode(signals)
+    except (TypeError, ValueError) as err:
         raise ParameterError(f"encode {name} from node {node_id}: {err}") from err
     return can.Message(
         timestamp=timestamp,
@@ -148,11 +209,7 @@ def _decode(
         raise ProtocolError(f"{where} ({dbc.name}): source node ID 0 is reserved")
     if dlc != dbc.length or len(data) != dbc.length:
         raise ProtocolError(f"{where} ({dbc.name}) from node {node_id}: DLC {dlc}, expected {dbc.length}")
-    try:
-        values = dbc.decode(data, decode_choices=True, scaling=True)
-    except (cantools.database.DecodeError, ValueError) as err:
-        raise ProtocolError(f"{where} ({dbc.name}) from node {node_id}: {err}") from err
-    assert isinstance(values, dict)
+    values = _codec(dbc.name).decode(data)
     out: dict[str, float | int | str] = {}
     for sig in dbc.signals:
         v = values[sig.name]
