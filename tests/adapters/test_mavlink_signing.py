@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from swarmlink.adapters.mavlink.codec import DatagramParser, Encoder, Signing, mavlink
+from swarmlink.adapters.mavlink.codec import Datagram, DatagramParser, Encoder, Signing, mavlink
 from swarmlink.adapters.mavlink.messages import POSITION_ONLY
-from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.adapters.mavlink.transport import MemoryHub, UdpTransport
 from swarmlink.errors import ParameterError
 
 M = mavlink
@@ -68,3 +68,25 @@ def test_a_signed_sitl_obeys_its_station_and_counts_the_forgers(swarmlink_sitl, 
     sitl.close()
     rejected = json.loads(counters.read_text())["rejected"]
     assert rejected["bad_signature"] == 80 and rejected["setpoints"] == 0
+
+
+def test_a_datagram_on_an_in_memory_link_is_parsed_once_but_not_past_a_signature_check():
+    hub = MemoryHub()
+    a, b, c = (hub.transport(x) for x in "abc")
+    junk_and_heartbeat = b"\x00\x01junk" + Encoder(7, 1).pack(HEARTBEAT)
+    a.send(junk_and_heartbeat, "b")
+    a.send(junk_and_heartbeat, "c")
+    (got_b, _), (got_c, _) = b.drain(1)[0], c.drain(1)[0]
+    assert isinstance(got_b, Datagram) and got_b is got_c  # one object to both ends
+    pb, pc = DatagramParser(), DatagramParser()
+    (msg_b,), (msg_c,) = pb.feed(got_b), pc.feed(got_c)
+    assert msg_b is msg_c  # decoded once, shared
+    assert (pb.accepted, pb.rejected) == (pc.accepted, pc.rejected) == (1, 1)  # each counts
+    # signed: the second parser of one signed datagram must not take the first's word for it
+    signed = Encoder(7, 1, KEY).pack(HEARTBEAT)
+    a.send(signed, "b")
+    a.send(signed, "b")
+    first, again = (d for d, _ in b.drain(2))
+    keyed = DatagramParser(KEY)
+    assert len(keyed.feed(first)) == 1 and keyed.feed(again) == []  # a replay, caught
+    assert keyed.bad_signatures == 1

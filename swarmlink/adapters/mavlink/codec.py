@@ -109,6 +109,15 @@ class Encoder:
         return buf
 
 
+class Datagram(bytes):
+    """A datagram between two ends of ours in one process (fast mode's in-memory links): its
+    bytes, and what the first parser without signing made of them, so the copies the hub relays
+    to every peer are parsed once and not once per peer. A parser that checks signatures parses
+    it afresh: whether a signed packet passes depends on what that parser has seen."""
+
+    decoded: tuple[tuple[mavlink.MAVLink_message, ...], tuple[str, ...]] | None = None
+
+
 class DatagramParser:
     """Decodes datagrams from one peer; bad input is counted in ``rejected``, never raised.
     With ``signing``, only packets signed with its key pass (the others: ``bad_signatures``)."""
@@ -116,6 +125,7 @@ class DatagramParser:
     def __init__(self, signing: Signing | None = None) -> None:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = True
+        self._signed = signing is not None
         if signing is not None:  # no allow_unsigned_callback: unsigned packets are refused
             self._mav.signing.secret_key = signing.key
         self.accepted = 0
@@ -125,31 +135,43 @@ class DatagramParser:
 
     def feed(self, data: bytes) -> list[mavlink.MAVLink_message]:
         """Messages decoded from one whole datagram (possibly none)."""
+        shared = isinstance(data, Datagram) and not self._signed
+        if shared and data.decoded is not None:
+            good, rejections = data.decoded
+        else:
+            good, rejections = self._parse(data)
+            if shared:
+                data.decoded = (good, rejections)
+        self.accepted += len(good)
+        for why in rejections:
+            self.bad_signatures += "signature" in why
+            self.rejected += 1
+            self.last_error = why
+        return list(good)
+
+    def _parse(
+        self, data: bytes
+    ) -> tuple[tuple[mavlink.MAVLink_message, ...], tuple[str, ...]]:
+        """(messages, why each rejected piece was): every datagram starts on a clean parser, so
+        the answer depends on the bytes alone (and, with signing, on the packets seen before)."""
         good: list[mavlink.MAVLink_message] = []
+        rejections: list[str] = []
         try:
             msgs = self._mav.parse_buffer(data) or []
         except Exception as err:  # pymavlink raises more than MAVError on some garbage
-            self._reject(f"parser error: {err!r}")
             self._reset()
-            return good
+            return (), (f"parser error: {err!r}",)
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
-                reason = str(getattr(msg, "reason", "bad data"))
-                self.bad_signatures += "signature" in reason
-                self._reject(reason)
+                rejections.append(str(getattr(msg, "reason", "bad data")))
             elif isinstance(msg, mavlink.MAVLink_unknown):  # id outside our dialect: no CRC check
-                self._reject(f"unknown message id {msg.get_msgId()}")
+                rejections.append(f"unknown message id {msg.get_msgId()}")
             else:
-                self.accepted += 1
                 good.append(msg)
         if self._mav.buf_len() > 0:
-            self._reject(f"truncated packet: {self._mav.buf_len()} bytes left at datagram end")
+            rejections.append(f"truncated packet: {self._mav.buf_len()} bytes left at datagram end")
             self._reset()
-        return good
-
-    def _reject(self, why: str) -> None:
-        self.rejected += 1
-        self.last_error = why
+        return tuple(good), tuple(rejections)
 
     def _reset(self) -> None:
         mav = self._mav

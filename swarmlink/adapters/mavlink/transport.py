@@ -3,7 +3,9 @@ the timeout contract, a backend fills in ``_recv_internal`` and ``_send_internal
 
 * :class:`UdpTransport` -- a real UDP socket, bound to 127.0.0.1 by default.
 * :class:`MemoryTransport` -- an address on a :class:`MemoryHub`, in one process: fast mode's
-  links between the same loops that sitl mode runs over UDP.
+  links between the same loops that sitl mode runs over UDP. It carries
+  :class:`~swarmlink.adapters.mavlink.codec.Datagram` objects, parsed once however many ends
+  they reach.
 
 A send the network refuses is counted in ``send_errors`` and logged, never raised: a networked
 process must not die because a listener went away. A datagram to an address nobody holds vanishes,
@@ -22,6 +24,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Hashable, Sequence
 from typing import Self
 
+from swarmlink.adapters.mavlink.codec import Datagram
 from swarmlink.errors import ParameterError
 
 log = logging.getLogger(__name__)
@@ -72,7 +75,7 @@ class Transport(ABC):
         if self._closed:
             raise ParameterError("send on a closed transport")
         try:
-            self._send_internal(bytes(data), address)
+            self._send_internal(data if isinstance(data, bytes) else bytes(data), address)
         except OSError as err:
             self.send_errors += 1
             log.warning("send to %r failed: %s", address, err)
@@ -176,6 +179,7 @@ class MemoryHub:
         self._cond = threading.Condition()
         self.tap = tap
         self.undeliverable = 0
+        self._last = (b"", Datagram())  # the last bytes sent and their Datagram (sent on to many)
 
     def transport(self, address: Address) -> MemoryTransport:
         with self._cond:
@@ -185,6 +189,11 @@ class MemoryHub:
         return MemoryTransport(self, address)
 
     def _deliver(self, data: bytes, src: Address, dst: Address) -> None:
+        if type(data) is bytes:  # one Datagram for every end it reaches: parsed once
+            raw, wrapped = self._last
+            if data is not raw:
+                self._last = raw, wrapped = data, Datagram(data)
+            data = wrapped
         if self.tap is not None:
             self.tap(data, src, dst)
         with self._cond:

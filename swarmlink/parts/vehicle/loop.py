@@ -31,8 +31,9 @@ class VehicleLoop:
         packets = self.node.data_to_send()
         if not packets:
             return
-        for addr in self.node.destinations():
-            for pkt in packets:
+        addrs = self.node.destinations()
+        for pkt in packets:  # each packet to every address in turn: one copy on an in-memory link
+            for addr in addrs:
                 self.transport.send(pkt, addr)
 
     def wait(self, timeout_s: float) -> None:
