@@ -172,6 +172,7 @@ class VehicleEndpoint:
         self.params = {name: spec.default for name, spec in PARAMS.items()}
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._due_s = dict.fromkeys(self.intervals_s, 0.0)
+        self._next_due_s: float | None = None  # min of the due times (None: to be found again)
         self._parsers: OrderedDict[Peer, DatagramParser] = OrderedDict()
         self._known: OrderedDict[Peer, None] = OrderedDict()  # peers that sent a good message
         self._out: list[bytes] = []
@@ -492,6 +493,7 @@ class VehicleEndpoint:
         else:
             return mavlink.MAV_RESULT_DENIED
         self._due_s[msg_id] = self._now_s  # first one at the next poll, then every interval
+        self._next_due_s = None
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _get_interval(self, p1: float) -> int:
@@ -556,15 +558,19 @@ class VehicleEndpoint:
         return out
 
     def next_due_s(self) -> float:
-        """Sim time of the next scheduled stream message (inf if every stream is off)."""
-        due = [self._due_s[i] for i, dt in self.intervals_s.items() if dt > 0.0]
-        return min(due) if due else math.inf
+        """Sim time of the next scheduled stream message (inf if every stream is off); asked
+        every simulation tick, so it is kept until a poll or an interval change moves it."""
+        if self._next_due_s is None:
+            due = [self._due_s[i] for i, dt in self.intervals_s.items() if dt > 0.0]
+            self._next_due_s = min(due) if due else math.inf
+        return self._next_due_s
 
     def poll(self, telemetry: VehicleTelemetry) -> None:
         """Emit every stream that is due at ``telemetry.time_s``."""
         self._last = telemetry
         t = telemetry.time_s
         self._now_s = t
+        self._next_due_s = None
         for msg_id, interval in self.intervals_s.items():
             if interval <= 0.0 or self._due_s[msg_id] > t + 1e-9:
                 continue

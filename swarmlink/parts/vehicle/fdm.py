@@ -119,9 +119,9 @@ class Glider:
         """The state the autopilot and the reports read; on the ground it is still: JSBSim stops
         at touchdown, and its last velocities are the touchdown's, not the glider's now."""
         f = self.fdm
-        e, n, _ = self.home_frame.to_local(
+        e, n, _ = self.home_frame.point_to_local(
             f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-meters"]
-        )
+        )  # one point in floats: this runs at the inner loops' rate
         if self.landed:
             return AircraftState(
                 north_m=float(n), east_m=float(e), alt_m=f["position/h-sl-meters"] - self.home[2],
