@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import can
@@ -99,6 +100,14 @@ def test_memory_network_is_a_wire_with_filters_applied_on_delivery():
     assert radios.recv(0.0) is pos and radios.recv(0.0) is None  # the same frame, not a copy
     assert hub.recv(0.0) is None  # filtered out on delivery
     assert decode(everyone.recv(0.0)).node_id == 4
+    # routes are kept per frame id: new filters, a new bus and a bus gone all re-route
+    hub.set_filters([{"can_id": pos.arbitration_id, "can_mask": 0x1FFFFFFF, "extended": True}])
+    late = wire.bus(receive=("RADIO_POSITION",))
+    everyone.send(pos)
+    assert hub.recv(0.0) is pos and late.recv(0.0) is pos and radios.recv(0.0) is pos
+    late.shutdown()
+    everyone.send(pos)
+    assert hub.recv(0.0) is pos and late._queue == deque()
     for b in (radios, hub, everyone):
         b.shutdown()
     with pytest.raises(can.CanOperationError):

@@ -162,21 +162,30 @@ class MemoryCanNetwork:
 
     def __init__(self) -> None:
         self._buses: list[MemoryBus] = []
+        #: (arbitration id, extended) -> the buses whose filters pass it: filters read only these
+        #: two, and N agents' buses that read nothing cost N filter checks per frame otherwise
+        self._routes: dict[tuple[int, bool], list[MemoryBus]] = {}
 
     def bus(self, receive: Sequence[str] | None = None) -> MemoryBus:
         """A new bus on this wire; ``receive`` names the DBC frames it reads, as in :func:`open_bus`."""
         bus = MemoryBus(self, None if receive is None else receive_filters(receive))
         self._buses.append(bus)
+        self._routes.clear()
         return bus
 
     def _deliver(self, sender: MemoryBus, msg: can.Message) -> None:
-        for bus in self._buses:
-            if bus is not sender and bus._matches_filters(msg):
+        key = (msg.arbitration_id, msg.is_extended_id)
+        buses = self._routes.get(key)
+        if buses is None:
+            buses = self._routes[key] = [b for b in self._buses if b._matches_filters(msg)]
+        for bus in buses:
+            if bus is not sender:
                 bus._put(msg)
 
     def _leave(self, bus: MemoryBus) -> None:
         if bus in self._buses:
             self._buses.remove(bus)
+            self._routes.clear()
 
 
 class MemoryBus(can.BusABC):
@@ -190,7 +199,7 @@ class MemoryBus(can.BusABC):
         self.channel_info = "swarmlink in-memory CAN"
 
     def _apply_filters(self, filters: object) -> None:
-        pass  # BusABC keeps them; the network matches them on delivery
+        self._network._routes.clear()  # BusABC keeps them; the network matches them on delivery
 
     def _put(self, msg: can.Message) -> None:
         with self._cond:
