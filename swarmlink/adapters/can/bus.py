@@ -25,7 +25,8 @@ from collections.abc import Sequence
 
 import can
 from can_remote import RemoteServer
-from can_remote.server import ClientRequestHandler, RemoteServerProtocol
+from can_remote.protocol import RemoteProtocolBase
+from can_remote.server import ClientRequestHandler, RemoteServerError, RemoteServerProtocol
 from can_remote.websocket import WebSocket, WebsocketClosed, get_accept_key
 
 from swarmlink.adapters.can import FRAME_ID_MASK, frame_id
@@ -96,9 +97,27 @@ def receive_filters(names: Sequence[str]) -> list[dict[str, int | bool]]:
 class _NoPeriodicProtocol(RemoteServerProtocol):
     """A client's connection that takes frames but no ``periodic_start``: python-can-remote would
     run a send task at any period a client asks (1 µs: 178 286 frames in 6 s), and no node of
-    ours sends periodically through the server. The client gets an error event; it is logged."""
+    ours sends periodically through the server. The client gets an error event; it is logged.
+
+    Its bus is one of the server's :class:`MemoryCanNetwork`, with the client's filters applied
+    on delivery: on python-can's virtual bus every client's thread woke for every frame to drop
+    it in software (52 clients with 50 units: a third of a core in the server alone)."""
 
     refused = 0
+
+    def __init__(self, wire: MemoryCanNetwork, websocket: WebSocket):
+        # RemoteServerProtocol.__init__ with the bus from ``wire``: the bus request's config
+        # carries the client's can_filters
+        RemoteProtocolBase.__init__(self, websocket)
+        event = self.recv()
+        if not isinstance(event, dict) or event.get("type") != "bus_request":
+            raise RemoteServerError("Client did not send a bus request")
+        self.config = dict(event["payload"]["config"])
+        self.bus = wire.bus(can_filters=self.config.get("can_filters"))
+        self.send_bus_response(self.bus.channel_info)
+        self.running = True
+        self._send_tasks: dict[int, object] = {}
+        self._send_thread = threading.Thread(target=self._send_to_client, daemon=True)
 
     def recv(self, timeout: float | None = None) -> object:
         event = super().recv(timeout)
@@ -126,7 +145,7 @@ class _Handler(ClientRequestHandler):
         chosen = "can.binary+json.v1" if "can.binary+json.v1" in offered else "can.json.v1"
         self.send_header("Sec-WebSocket-Protocol", chosen)
         self.end_headers()
-        protocol = _NoPeriodicProtocol(self.server.config, WebSocket(None, chosen, sock=self.request))
+        protocol = _NoPeriodicProtocol(self.server.wire, WebSocket(None, chosen, sock=self.request))
         self.server.clients.append(protocol)
         try:
             protocol.run()
@@ -144,6 +163,7 @@ def make_server(host: str = LOOPBACK, port: int = 0) -> RemoteServer:
         raise ParameterError(f"port={port}: expected 0..65535")
     server = RemoteServer(host, port, channel=SERVER_CHANNEL, interface="virtual")
     server.RequestHandlerClass = _Handler
+    server.wire = MemoryCanNetwork()  # what the clients' buses are on (_NoPeriodicProtocol)
     return server
 
 
@@ -165,27 +185,37 @@ class MemoryCanNetwork:
         #: (arbitration id, extended) -> the buses whose filters pass it: filters read only these
         #: two, and N agents' buses that read nothing cost N filter checks per frame otherwise
         self._routes: dict[tuple[int, bool], list[MemoryBus]] = {}
+        self._lock = threading.Lock()  # the bus server's clients send from their own threads
 
-    def bus(self, receive: Sequence[str] | None = None) -> MemoryBus:
-        """A new bus on this wire; ``receive`` names the DBC frames it reads, as in :func:`open_bus`."""
-        bus = MemoryBus(self, None if receive is None else receive_filters(receive))
-        self._buses.append(bus)
-        self._routes.clear()
+    def bus(self, receive: Sequence[str] | None = None,
+            can_filters: list | None = None) -> MemoryBus:
+        """A new bus on this wire; ``receive`` names the DBC frames it reads, as in
+        :func:`open_bus` (or python-can ``can_filters``; neither: every frame)."""
+        bus = MemoryBus(self, can_filters if receive is None else receive_filters(receive))
+        with self._lock:
+            self._buses.append(bus)
+            self._routes.clear()
         return bus
 
     def _deliver(self, sender: MemoryBus, msg: can.Message) -> None:
         key = (msg.arbitration_id, msg.is_extended_id)
         buses = self._routes.get(key)
         if buses is None:
-            buses = self._routes[key] = [b for b in self._buses if b._matches_filters(msg)]
+            with self._lock:
+                buses = self._routes[key] = [b for b in self._buses if b._matches_filters(msg)]
         for bus in buses:
             if bus is not sender:
                 bus._put(msg)
 
-    def _leave(self, bus: MemoryBus) -> None:
-        if bus in self._buses:
-            self._buses.remove(bus)
+    def _reroute(self) -> None:
+        with self._lock:
             self._routes.clear()
+
+    def _leave(self, bus: MemoryBus) -> None:
+        with self._lock:
+            if bus in self._buses:
+                self._buses.remove(bus)
+                self._routes.clear()
 
 
 class MemoryBus(can.BusABC):
@@ -199,7 +229,7 @@ class MemoryBus(can.BusABC):
         self.channel_info = "swarmlink in-memory CAN"
 
     def _apply_filters(self, filters: object) -> None:
-        self._network._routes.clear()  # BusABC keeps them; the network matches them on delivery
+        self._network._reroute()  # BusABC keeps them; the network matches them on delivery
 
     def _put(self, msg: can.Message) -> None:
         with self._cond:
