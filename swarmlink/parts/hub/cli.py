@@ -21,6 +21,10 @@ from swarmlink.parts.hub.loop import RECEIVES, HubLoop
 from swarmlink.parts.hub.relay import HubConfig, SwarmHub
 from swarmlink.scenario.args import add_scenario_args, scenario_from
 
+#: sim s the hub gathers one agent's relays (positions and references go out at 2 Hz, so this
+#: delays them by a twenty-fifth of their period at most) to send them as one datagram
+BATCH_S = 0.02
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="swarmlink-hub", description=__doc__,
@@ -42,7 +46,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             udp.close()
             raise
         host, port = udp.local_address
-        loop = HubLoop(hub, udp, bus, WallClock(scn.speedup), bus_name=f"bus {args.bus}")
+        loop = HubLoop(hub, udp, bus, WallClock(scn.speedup), bus_name=f"bus {args.bus}",
+                       batch_s=BATCH_S)
         return loop, {"udp": f"{host}:{port}"}
 
     def finish(loop: HubLoop) -> None:

@@ -26,16 +26,26 @@ log = logging.getLogger(__name__)
 
 MAX_DRAIN = 1024  # datagrams relayed per poll (N agents send a few each per controller period)
 POLL_S = 0.01  # real s between polls at most: the bus's frames cannot wake the loop
+#: a batch of relays to one agent stays within one Ethernet frame's UDP payload (1472 bytes)
+BATCH_BYTES = 1400
 #: what the hub reads off the bus: the medium's verdicts
 RECEIVES = ("RADIO_RSSI",)
 
 
 class HubLoop:
+    """``batch_s`` > 0: the copies for one agent are gathered for up to that long (sim s) and go
+    as one datagram of whole MAVLink packets, as MAVLink over UDP allows (at most
+    ``BATCH_BYTES``): with N agents each sends N − 1 datagrams' worth per period, and one process
+    per agent woke, read and parsed each (sitl mode; 0, every copy at once, in fast mode)."""
+
     def __init__(
         self, hub: SwarmHub, transport: Transport, bus: can.BusABC | None, clock: Clock,
-        bus_name: str = "bus", bind: dict[int, Address] | None = None,
+        bus_name: str = "bus", bind: dict[int, Address] | None = None, batch_s: float = 0.0,
     ):  # fmt: skip
         self.hub, self.transport, self.bus, self.clock = hub, transport, bus, clock
+        self.batch_s = batch_s
+        self._batches: dict[Address, tuple[list[bytes], int]] = {}  # packets and their bytes
+        self._flush_at_s: float | None = None
         self.bus_name = bus_name  # for messages: "bus remote:127.0.0.1:PORT"
         self.addr_of: dict[int, Address] = dict(bind or {})  # unit -> its agent's address
         self.unknown = 0  # datagrams not from one of the run's agents: counted, dropped
@@ -59,7 +69,32 @@ class HubLoop:
                 continue
             for dst, copy in self.hub.on_datagram(sysid - 1, data, now):
                 if dst in self.addr_of:
-                    self.transport.send(copy, self.addr_of[dst])
+                    self._relay(copy, self.addr_of[dst], now)
+        return self._flush(self.clock.now_s())
+
+    def _relay(self, data: bytes, addr: Address, now_s: float) -> None:
+        if self.batch_s <= 0:
+            self.transport.send(data, addr)
+            return
+        packets, size = self._batches.get(addr, ([], 0))
+        if packets and size + len(data) > BATCH_BYTES:
+            self.transport.send(b"".join(packets), addr)
+            packets, size = [], 0
+        packets.append(data)
+        self._batches[addr] = (packets, size + len(data))
+        if self._flush_at_s is None:
+            self._flush_at_s = now_s + self.batch_s
+
+    def _flush(self, now_s: float, force: bool = False) -> float:
+        """Send the gathered batches once due; the real s until the next poll."""
+        if self._flush_at_s is None:
+            return POLL_S
+        if not force and now_s < self._flush_at_s:
+            return min(POLL_S, self.clock.real_s_until(self._flush_at_s))
+        for addr, (packets, _) in self._batches.items():
+            self.transport.send(b"".join(packets), addr)
+        self._batches.clear()
+        self._flush_at_s = None
         return POLL_S
 
     def _read_bus(self, now_s: float) -> None:
@@ -81,6 +116,7 @@ class HubLoop:
         self.transport.wait(timeout_s)
 
     def close(self) -> None:
+        self._flush(self.clock.now_s(), force=True)  # what was counted relayed goes out
         if self.bus is not None:
             shutdown(self.bus)
         self.transport.close()

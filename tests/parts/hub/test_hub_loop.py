@@ -92,3 +92,44 @@ def test_a_unit_is_bound_to_the_address_it_first_sent_from(position_datagram, rs
         for t in (a1, a2, forger):
             t.close()
         loop.close()
+
+
+def test_batched_relays_reach_an_agent_as_whole_packets_in_few_datagrams(position_datagram,
+                                                                         rssi_frame):
+    """sitl's hub gathers an agent's copies for batch_s and sends them as datagrams of whole
+    MAVLink packets within BATCH_BYTES; the agent's parser reads every one, in order."""
+    from swarmlink.adapters.mavlink.codec import DatagramParser
+    from swarmlink.parts.hub.loop import BATCH_BYTES
+
+    wire = MemoryCanNetwork()
+    medium = wire.bus()
+    clock = StepClock(1.0)
+    loop = HubLoop(SwarmHub(HubConfig(2, FRAME)), UdpTransport(), wire.bus(receive=RECEIVES),
+                   clock, batch_s=0.02)
+    hub_addr = loop.transport.local_address
+    a1, a2 = UdpTransport(), UdpTransport()
+    try:
+        medium.send(rssi_frame(1, 2))
+        a2.send(position_datagram(2, 60.0, 0.0), hub_addr)
+        sent = [position_datagram(1, float(k), 0.0) for k in range(60)]  # ~2.6 kB of copies
+        for d in sent:
+            a1.send(d, hub_addr)
+        end = time.monotonic() + 5.0
+        while loop.counters().delivered[0, 1] < len(sent) and time.monotonic() < end:
+            loop.transport.wait(0.05)
+            loop.poll()
+        full = _recv_all(a2)  # a batch goes when the next packet would not fit
+        assert len(full) == 1 and BATCH_BYTES - len(sent[0]) < len(full[0]) <= BATCH_BYTES
+        assert a2.drain(10) == []  # the rest is gathered: not due yet
+        clock.advance(0.02)
+        loop.poll()
+        got = full + _recv_all(a2)
+        assert len(got) == 2 and all(len(d) <= BATCH_BYTES for d in got)
+        parser = DatagramParser()
+        lats = [m.lat for d in got for m in parser.feed(d)]
+        assert parser.rejected == 0 and len(lats) == len(sent)
+        assert b"".join(got) == b"".join(sent)  # every packet whole, in the order sent
+    finally:
+        for t in (a1, a2):
+            t.close()
+        loop.close()
