@@ -40,7 +40,7 @@ def python_module(module: str, *args: object) -> list[str]:
     return [sys.executable, "-m", module, *(str(a) for a in args)]
 
 
-def _die_with(parent_pid: int) -> Callable[[], None]:
+def _die_with(parent_pid: int, nice: int = 0) -> Callable[[], None]:
     """For ``preexec_fn``: the child gets SIGTERM when its parent dies, even by SIGKILL, so a
     killed orchestrator leaves no swarm running (Linux ``PR_SET_PDEATHSIG``; elsewhere nothing).
     The kernel sends it when the *thread* that started the child ends, so children are started
@@ -52,6 +52,8 @@ def _die_with(parent_pid: int) -> Callable[[], None]:
             _libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
             if os.getppid() != parent_pid:
                 os._exit(1)
+        if nice:
+            os.nice(nice)
 
     return arm
 
@@ -76,7 +78,7 @@ class Child:
 
     def __init__(
         self, name: str, argv: list[str], log_path: Path | None = None,
-        startup_s: float = STARTUP_S, env: dict[str, str] | None = None,
+        startup_s: float = STARTUP_S, env: dict[str, str] | None = None, nice: int = 0,
     ):  # fmt: skip
         self.name = name
         self.log_path = log_path
@@ -84,7 +86,7 @@ class Child:
         self.proc = subprocess.Popen(
             argv, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
             stderr=self._log if self._log is not None else subprocess.DEVNULL,
-            preexec_fn=_die_with(os.getpid()), env=env,
+            preexec_fn=_die_with(os.getpid(), nice), env=env,
         )  # fmt: skip
         self.died_at_s: float | None = None
         line = first_line(self.proc, startup_s)
@@ -108,6 +110,16 @@ class Child:
     @property
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    def cpu_s(self) -> float | None:
+        """CPU seconds (user + system) the process has used so far; None once it is gone, or
+        where there is no /proc (fields 14 and 15 of /proc/PID/stat, proc(5))."""
+        try:
+            stat = Path(f"/proc/{self.proc.pid}/stat").read_text()
+        except OSError:
+            return None
+        fields = stat.rsplit(")", 1)[1].split()  # the name in parentheses may hold spaces
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
     def terminate(self) -> None:
         if self.alive:
@@ -142,8 +154,9 @@ class Supervisor:
     children: list[Child] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
 
-    def start(self, name: str, argv: list[str]) -> Child:
-        child = Child(name, argv, self.log_dir / f"{name}.log", env=self.env)
+    def start(self, name: str, argv: list[str], nice: int = 0) -> Child:
+        """Start child ``name``; ``nice`` > 0 lowers its scheduling priority (nice(2))."""
+        child = Child(name, argv, self.log_dir / f"{name}.log", env=self.env, nice=nice)
         self.children.append(child)
         return child
 
@@ -160,6 +173,17 @@ class Supervisor:
             c.died_at_s = t_s
             self.record(t_s, c.name, "died", exit_code=c.proc.returncode)
         return dead
+
+    def cpu_by_kind(self) -> dict[str, float]:
+        """CPU seconds so far per kind of child (``sitl``, ``agent``, ``hub``, ...: the name
+        before its unit number), of the children still running."""
+        out: dict[str, float] = {}
+        for c in self.children:
+            used = c.cpu_s() if c.alive else None
+            if used is not None:
+                kind = c.name.split("-")[0]
+                out[kind] = out.get(kind, 0.0) + used
+        return out
 
     def stop_all(self) -> None:
         """SIGTERM to every child at once (last started first), then each is waited for."""

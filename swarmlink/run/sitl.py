@@ -46,7 +46,7 @@ from swarmlink.run.recording import Recorder, StreamRecorder
 from swarmlink.run.scoring import keeping_up, lost_units, outcome, sum_counts
 from swarmlink.scenario import Scenario
 
-STEP_HZ = 20.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
+STEP_HZ = 10.0  # how often (wall) the orchestrator moves the SITLs' lock-step clock on
 LISTEN_S = 0.01  # longest wait (real s) for the vehicles' streams between steps
 GCS_IDS = (255, 190)  # the orchestrator speaks as a ground station (MAVProxy's ids)
 
@@ -118,6 +118,10 @@ class Flight:
                 self.dead.add(int(c.name.split("-")[1]) - 1)
 
 
+#: the per-unit processes (SITLs, agents) run this much nicer (nice(2)) than the shared ones:
+#: the bus server, the hub and the radio host each serve all N units, and under the kernel's fair
+#: share one of 2N + 4 processes got a twelfth of what it needed with 50 units on two cores
+UNIT_NICE = 5
 HORIZON_SLACK_S = 1.0  # the SITLs' clocks end this far past the time limit (the last step's)
 
 
@@ -133,12 +137,13 @@ def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport
     for k, st in enumerate(build.release_states(scn)):
         argv = build.vehicle_argv(k, st, out, scn.units.aircraft, scn.time_limit_s + HORIZON_SLACK_S,
                                   str(out_dir / f"sitl-{k + 1}.json"), also)
-        c = sup.start(f"sitl-{k + 1}", argv)
+        c = sup.start(f"sitl-{k + 1}", argv, nice=UNIT_NICE)
         sitl_port[k] = c.ready.address("udp")[1]
     for k, port in sitl_port.items():
         tracks = str(out_dir / f"agent-{k + 1}.csv")
         counters = str(out_dir / f"agent-{k + 1}.json")
-        sup.start(f"agent-{k + 1}", build.agent_argv(scn, k, port, hub_port, spec, tracks, counters))
+        sup.start(f"agent-{k + 1}", build.agent_argv(scn, k, port, hub_port, spec, tracks, counters),
+                  nice=UNIT_NICE)
     can_log = str(out_dir / "can.blf") if scn.outputs.can_log else None
     sup.start("radiohost", build.radiohost_argv(scn, spec, can_log, str(out_dir / "radio.json")))
     return sitl_port
@@ -170,6 +175,7 @@ def run_sitl(
     bar = Progress(scn, progress)
     flight: Flight | None = None
     interrupted: str | None = None
+    cpu: dict[str, float] = {}
     try:
         ports = _start(scn, out_dir, sup, listener, gcs_port)
         routes = None
@@ -178,7 +184,7 @@ def run_sitl(
                                          list(stations))
         _announce(ports, gcs_port, stations)
         flight = Flight(scn, sup, rec, listener, ports, dict(kill_at or {}), routes)
-        flight.fly(bar)
+        cpu = _cpu_use(sup, flight, bar)
     except KeyboardInterrupt as stop:
         if flight is None:
             raise  # during start-up: nothing flew yet
@@ -191,7 +197,18 @@ def run_sitl(
             gcs_port.close()
         rec.close()
     assert flight is not None  # any failure before the flight has raised
-    return _score(scn, out_dir, rec, sup, flight, interrupted, warnings)
+    return _score(scn, out_dir, rec, sup, flight, interrupted, warnings, cpu)
+
+
+def _cpu_use(sup: Supervisor, flight: Flight, bar: Progress) -> dict[str, float]:
+    """Fly, and say where the CPU went meanwhile: cores used per kind of process (CPU seconds
+    over wall seconds of the flight, start-up excluded), this orchestrator's as ``run``."""
+    before, own0, wall0 = sup.cpu_by_kind(), time.process_time(), time.monotonic()
+    flight.fly(bar)
+    after, wall = sup.cpu_by_kind(), max(time.monotonic() - wall0, 1e-9)
+    used = {k: (after[k] - before.get(k, 0.0)) / wall for k in after}
+    used["run"] = (time.process_time() - own0) / wall
+    return {k: round(v, 3) for k, v in used.items()}
 
 
 def _announce(ports: dict[int, int], gcs_port: UdpTransport | None,
@@ -208,7 +225,7 @@ def _announce(ports: dict[int, int], gcs_port: UdpTransport | None,
 
 def _score(
     scn: Scenario, out_dir: Path, rec: Recorder, sup: Supervisor, flight: Flight,
-    interrupted: str | None, warnings: Sequence[str],
+    interrupted: str | None, warnings: Sequence[str], cpu: dict[str, float],
 ) -> dict[str, Any]:  # fmt: skip
     """What the children left (tracks, counters), scored like fast mode, plus the sitl figures."""
     for k in range(scn.n_units):
@@ -239,6 +256,7 @@ def _score(
         "speedup": scn.speedup,
         "real_time_factor": float(np.median(rtf)) if rtf else None,
         **keeping_up(rec, scn, None if radio is None else radio.sim_s),
+        "cores_used": cpu,  # per kind of process: CPU s ÷ wall s of the flight (empty: unknown)
     }
     write_outputs(scn, rec, result, out_dir)
     return result

@@ -3,6 +3,7 @@ people have (pymavlink for the tlog, cantools for the CAN log), faults, and sitl
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -328,6 +329,9 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
     # the comparison below means something only if every process kept up with the speedup
     kept = {k: result["sitl"][k] for k in ("agent_tick_ratio", "radio_tx_ratio")}
     assert all(r is not None and r >= KEEP_UP_RATIO for r in kept.values()), kept
+    cores = result["sitl"]["cores_used"]  # where the CPU went: every kind of process, some
+    assert set(cores) == {"canbus", "hub", "sitl", "agent", "radiohost", "run"}, cores
+    assert all(v > 0 for v in cores.values()) and sum(cores.values()) <= os.cpu_count(), cores
     assert m["units_lost"] == 0 and m["inside_fraction"] == 1.0 == fast["metrics"]["inside_fraction"]
     # the radio layer's figures come from the radio host's counters; the same 12 radios listening
     # for the same ~284 sim s spend the same energy (RX current dominates), 5 % for the run length
