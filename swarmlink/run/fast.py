@@ -11,6 +11,7 @@ byte for byte.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,8 +44,11 @@ def vehicle_address(k: int) -> Address:
 class FastSwarm:
     """Every part of the scenario in this process over in-memory links, lock-stepped."""
 
-    def __init__(self, scn: Scenario, recorder: Recorder):
+    def __init__(self, scn: Scenario, recorder: Recorder, timed: bool = False):
         self.scn, self.rec = scn, recorder
+        #: ``timed``: wall seconds spent in each part's loops so far (benchmarks: where time goes)
+        self.part_s: dict[str, float] | None = (
+            dict.fromkeys(("vehicles", "recorder", "agents", "radio", "hub"), 0.0) if timed else None)
         self.clock = StepClock()
         self.net = net = MemoryHub(tap=self._tap)
         wire = MemoryCanNetwork()
@@ -79,15 +83,25 @@ class FastSwarm:
 
     def step(self) -> None:
         self.clock.advance(1.0 / self.scn.controller.rate_hz)
+        t = self.part_s
+        t0 = time.perf_counter() if t is not None else 0.0
         for k, v in enumerate(self.vehicles):
             if k not in self.dead:
                 v.poll()
+        t1 = time.perf_counter() if t is not None else 0.0
         self.recorder.poll()
+        t2 = time.perf_counter() if t is not None else 0.0
         for a in self.agents:
             a.poll()
+        t3 = time.perf_counter() if t is not None else 0.0
         self.radio.poll()
+        t4 = time.perf_counter() if t is not None else 0.0
         if not self.network_dead:
             self.hub.poll()
+        if t is not None:
+            t5 = time.perf_counter()
+            for part, dt in zip(t, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
+                t[part] += dt
 
     def kill(self, unit: int) -> None:
         """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""

@@ -468,3 +468,23 @@ def test_fast_mode_polls_the_loops_the_processes_serve(tmp_path: Path, small_sce
     finally:
         swarm.close()
         rec.close()
+
+
+def test_a_timed_fast_swarm_says_where_its_wall_time_went(tmp_path: Path, small_scenario):
+    """bench/scale.py's breakdown: each part's loops, within the wall time of the steps."""
+    scn = small_scenario(units="2")
+    rec = Recorder(tmp_path, scn)
+    swarm, plain = FastSwarm(scn, rec, timed=True), FastSwarm(scn, Recorder(tmp_path / "b", scn))
+    try:
+        assert plain.part_s is None
+        t0 = time.perf_counter()
+        for _ in range(30):
+            swarm.step()
+        wall = time.perf_counter() - t0
+        assert swarm.part_s is not None and set(swarm.part_s) == {
+            "vehicles", "recorder", "agents", "radio", "hub"}
+        assert all(v > 0 for v in swarm.part_s.values()) and sum(swarm.part_s.values()) <= wall
+    finally:
+        for s in (swarm, plain):
+            s.close()
+        rec.close()
