@@ -14,6 +14,7 @@ positions from its ``motion`` function of time or from RADIO_POSITION frames. Tw
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -51,6 +52,9 @@ class Air:
     ``handoff_jitter_s`` (csma): a packet queued during a tick is handed to the MAC at a seeded
     uniform instant of the next ``handoff_jitter_s``, as the radios' own timers would, instead of
     every radio of a tick at one instant (the radio host ticks every 50 ms; a mote's timer does not).
+    ``range_m`` (the scenario's ``radio.range_m``): a broadcast is reported only at the radios
+    within that horizontal distance of its sender, as the hub relays only between them; with a
+    finite range a packet costs reports at its neighbours, not at all N − 1 radios.
     """
 
     def __init__(
@@ -61,6 +65,7 @@ class Air:
         motion: Motion | None = None,
         mac: str = "cdma",
         handoff_jitter_s: float = 0.0,
+        range_m: float = math.inf,
     ) -> None:
         if len(set(node_ids)) != len(node_ids) or medium.n != len(node_ids):
             raise ParameterError(f"air: {len(node_ids)} distinct node ids for {medium.n} radios")
@@ -74,6 +79,9 @@ class Air:
             )
         if not handoff_jitter_s >= 0:
             raise ParameterError(f"air handoff_jitter_s={handoff_jitter_s!r}: expected ≥ 0")
+        if not range_m > 0:
+            raise ParameterError(f"air range_m={range_m!r}: expected > 0 m (inf for none)")
+        self.range_m = range_m
         self.node_ids = list(node_ids)
         self.index = {nid: i for i, nid in enumerate(node_ids)}
         self.positions_m = np.array(positions_m, dtype=float)
@@ -144,7 +152,11 @@ class Air:
         if f.name == "RADIO_ACK" and dest == BROADCAST:
             self.bad_frame_count += 1
             return None
-        receivers = tuple(j for j in range(len(self.node_ids)) if j != i)
+        if math.isfinite(self.range_m):
+            d = np.hypot(*(self.positions_m[:, :2] - self.positions_m[i, :2]).T)
+            receivers = tuple(int(j) for j in np.flatnonzero(d < self.range_m) if j != i)
+        else:
+            receivers = tuple(j for j in range(len(self.node_ids)) if j != i)
         if dest != BROADCAST:
             if dest not in self.index or self.index[dest] == i:
                 self.bad_frame_count += 1

@@ -62,7 +62,7 @@ def swarm_air(scn: Scenario) -> Air:
     medium = Medium(scn.n_units, scn.radio.channel_params(), rng=np.random.default_rng(scn.seed))
     jitter = max(TICK_S, 1.0 / scn.controller.rate_hz)
     return Air(list(range(1, scn.n_units + 1)), pos, medium, mac=scn.radio.mac,
-               handoff_jitter_s=jitter)
+               handoff_jitter_s=jitter, range_m=scn.radio.range_m)
 
 
 def swarm_router(scn: Scenario) -> Router:

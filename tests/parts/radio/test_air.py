@@ -192,3 +192,16 @@ def test_a_radio_its_peers_stopped_hearing_raises_its_power() -> None:
         heard += [f for f in map(decode, router.tick(k * 0.05))
                   if f.name == "RADIO_RSSI" and f["delivered"] == "delivered"]
     assert max(p.tx_dbm for p in peers) >= -4.0 and heard
+
+
+def test_a_finite_range_reports_a_broadcast_only_at_the_radios_within_it() -> None:
+    pos = [[0, 0], [100, 0], [0, 250], [400, 300]]  # 100, 250 and 500 m from radio 1
+    near = Air([1, 2, 3, 4], np.array(pos, float), Medium(4, SWARM, np.random.default_rng(0)),
+               mac="csma", range_m=300.0)
+    near.on_frame(_tx(1, 1), 0.0)
+    assert set(_reports(near.tick(0.01))) == {(1, 2), (1, 3)}  # not at radio 4, 500 m away
+    everyone = _air(pos)
+    everyone.on_frame(_tx(1, 1), 0.0)
+    assert set(_reports(everyone.tick(0.01))) == {(1, 2), (1, 3), (1, 4)}
+    with pytest.raises(ParameterError, match="range_m"):
+        Air([1, 2], np.zeros((2, 2)), Medium(2, SWARM), range_m=0.0)
