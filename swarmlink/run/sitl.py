@@ -120,7 +120,8 @@ class Flight:
 
 #: the per-unit processes (SITLs, agents) run this much nicer (nice(2)) than the shared ones:
 #: the bus server, the hub and the radio host each serve all N units, and under the kernel's fair
-#: share one of 2N + 4 processes got a twelfth of what it needed with 50 units on two cores
+#: share among 2N + 4 processes the radio host got 0.09 cores with 50 units on two cores and sent
+#: 0.44 of its packets (0.90 at nice 5, with nothing else changed)
 UNIT_NICE = 5
 HORIZON_SLACK_S = 1.0  # the SITLs' clocks end this far past the time limit (the last step's)
 
