@@ -47,8 +47,7 @@ class FastSwarm:
     def __init__(self, scn: Scenario, recorder: Recorder, timed: bool = False):
         self.scn, self.rec = scn, recorder
         #: ``timed``: wall seconds spent in each part's loops so far (benchmarks: where time goes)
-        self.part_s: dict[str, float] | None = (
-            dict.fromkeys(("vehicles", "recorder", "agents", "radio", "hub"), 0.0) if timed else None)
+        self.part_s: dict[str, float] | None = None
         self.clock = StepClock()
         self.net = net = MemoryHub(tap=self._tap)
         wire = MemoryCanNetwork()
@@ -69,6 +68,13 @@ class FastSwarm:
                            wire.bus(receive=HUB_RECEIVES), self.clock)
         self.dead: set[int] = set()
         self.network_dead = False
+        #: one step, in this order: the vehicles fly, the recorder reads them, agents, radios, hub
+        self._parts: tuple[tuple[str, Callable[[], object]], ...] = (
+            ("vehicles", self._poll_vehicles), ("recorder", self.recorder.poll),
+            ("agents", self._poll_agents), ("radio", self.radio.poll), ("hub", self._poll_hub),
+        )
+        if timed:
+            self.part_s = dict.fromkeys((name for name, _ in self._parts), 0.0)
         for a in self.agents:  # t = 0: each agent's first heartbeat makes its vehicle stream to it
             a.poll()
 
@@ -84,24 +90,26 @@ class FastSwarm:
     def step(self) -> None:
         self.clock.advance(1.0 / self.scn.controller.rate_hz)
         t = self.part_s
-        t0 = time.perf_counter() if t is not None else 0.0
+        for part, poll in self._parts:
+            if t is None:
+                poll()
+            else:
+                t0 = time.perf_counter()
+                poll()
+                t[part] += time.perf_counter() - t0
+
+    def _poll_vehicles(self) -> None:
         for k, v in enumerate(self.vehicles):
             if k not in self.dead:
                 v.poll()
-        t1 = time.perf_counter() if t is not None else 0.0
-        self.recorder.poll()
-        t2 = time.perf_counter() if t is not None else 0.0
+
+    def _poll_agents(self) -> None:
         for a in self.agents:
             a.poll()
-        t3 = time.perf_counter() if t is not None else 0.0
-        self.radio.poll()
-        t4 = time.perf_counter() if t is not None else 0.0
+
+    def _poll_hub(self) -> None:
         if not self.network_dead:
             self.hub.poll()
-        if t is not None:
-            t5 = time.perf_counter()
-            for part, dt in zip(t, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
-                t[part] += dt
 
     def kill(self, unit: int) -> None:
         """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""
