@@ -102,26 +102,27 @@ def vehicles_only_s(n: int, sim_s: float) -> float:
 REPEATS = 3  # each wall time is the best of this many runs: the machine's noise only adds
 
 
-def fast_wall_s(n: int, sim_s: float) -> float:
-    scn = scenario.default().with_overrides(units=n)
-    scn = dataclasses.replace(scn, time_limit_s=sim_s)
+def fast_run(scn: scenario.Scenario) -> tuple[float, dict[str, float]]:
+    """Wall s of a fast run of ``scn`` (outputs not written), and each part's loops' share."""
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder(Path(d), scn)
-        swarm = FastSwarm(scn, rec)
+        swarm = FastSwarm(scn, rec, timed=True)
         t0 = time.perf_counter()
         swarm.run()
         wall = time.perf_counter() - t0
         swarm.close()
         rec.close()
-    return wall
+    assert swarm.part_s is not None
+    return wall, swarm.part_s
 
 
 def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
     """(fast mode's wall s, bare JSBSim's wall s) for n units and sim_s, each the best of
     ``REPEATS``, interleaved so that a slow spell of the machine hits both alike."""
+    scn = dataclasses.replace(scenario.default().with_overrides(units=n), time_limit_s=sim_s)
     walls, bares = [], []
     for _ in range(REPEATS):
-        walls.append(fast_wall_s(n, sim_s))
+        walls.append(fast_run(scn)[0])
         bares.append(bare_jsbsim_s(n, sim_s))
     return min(walls), min(bares)
 

@@ -14,27 +14,16 @@ kept up, halving the step between it and the first that did not, to the nearest 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
-import tempfile
-from pathlib import Path
 
-from swarmlink import scenario
-from swarmlink.run.sitl import run_sitl
+from e2e import sitl_figures  # bench/ is the script's folder, first on sys.path
 
 TICKS_MIN, PACKETS_MIN = 0.98, 0.95  # what "keeps up" means here
 RESOLUTION = 5  # units: the search stops when it brackets the limit this closely
 
 
-def fly(n: int, sim_s: float) -> dict:
-    scn = scenario.default().with_overrides(units=n, speedup=1.0)
-    scn = dataclasses.replace(scn, time_limit_s=sim_s)
-    with tempfile.TemporaryDirectory() as d:
-        return run_sitl(scn, Path(d), progress=False)["sitl"]
-
-
 def keeps_up(n: int, sim_s: float) -> bool:
-    f = fly(n, sim_s)
+    f = sitl_figures(n, sim_s, speedup=1.0)
     ticks, packets = f["agent_tick_ratio"], f["radio_tx_ratio"]
     ok = ticks is not None and packets is not None and ticks >= TICKS_MIN and packets >= PACKETS_MIN
     cores = f.get("cores_used") or {}

@@ -13,12 +13,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import tempfile
-import time
 from pathlib import Path
 
-from swarmlink.run.fast import FastSwarm
-from swarmlink.run.recording import Recorder
+from e2e import fast_run  # bench/ is the script's folder, first on sys.path
+
 from swarmlink.run.sweep import set_key
 from swarmlink.scenario import from_dict
 from swarmlink.scenario.reader import default_text, parse_toml
@@ -30,17 +28,7 @@ def fly(n: int, sim_s: float, range_m: float | None) -> tuple[float, dict[str, f
         set_key(data, "radio.range_m", range_m, "bench")
         set_key(data, "controller.d_c_m", range_m, "bench")
     scn = from_dict(data, "default", Path.cwd()).with_overrides(units=n)
-    scn = dataclasses.replace(scn, time_limit_s=sim_s)
-    with tempfile.TemporaryDirectory() as d:
-        rec = Recorder(Path(d), scn)
-        swarm = FastSwarm(scn, rec, timed=True)
-        t0 = time.perf_counter()
-        swarm.run()
-        wall = time.perf_counter() - t0
-        swarm.close()
-        rec.close()
-    assert swarm.part_s is not None
-    return wall, swarm.part_s
+    return fast_run(dataclasses.replace(scn, time_limit_s=sim_s))
 
 
 def main() -> None:
