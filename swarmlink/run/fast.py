@@ -27,7 +27,7 @@ from swarmlink.parts.radio import host
 from swarmlink.parts.radio.loop import RadioLoop
 from swarmlink.parts.vehicle.loop import VehicleLoop
 from swarmlink.run import build
-from swarmlink.run.interrupts import signal_name
+from swarmlink.run.interrupts import raise_pending, signal_name
 from swarmlink.run.outputs import Progress, write_outputs
 from swarmlink.run.recording import Recorder, StreamRecorder
 from swarmlink.run.scoring import lost_units, outcome, sum_counts
@@ -126,6 +126,7 @@ class FastSwarm:
         limit = self.scn.time_limit_s
         while self.t_s < limit - 1e-9:
             self.step()
+            raise_pending()
             if progress is not None:
                 progress(self.t_s, self.rec.landed_count())
             if self.rec.done(self.dead):

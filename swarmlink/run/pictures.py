@@ -169,7 +169,8 @@ def timeline(scn: Scenario, tracks: list[tuple[int, TickRecord]], result: dict[s
                                  hatch="///", lw=0.8)
     ax_alt.set_ylabel("altitude above ground [m]")
     ax_alt.set_title(title(scn, result), fontsize=10)
-    ax_alt.legend(fontsize=6, ncol=max(1, math.ceil(n / 12)), loc="upper right")
+    if ax_alt.get_legend_handles_labels()[0]:  # none when stopped before any unit ticked
+        ax_alt.legend(fontsize=6, ncol=max(1, math.ceil(n / 12)), loc="upper right")
     ax_stage.set_ylabel("unit")
     ax_stage.set_ylim(0.4, n + 0.6)
     ax_stage.yaxis.set_major_locator(MaxNLocator(integer=True))

@@ -18,6 +18,7 @@ from pymavlink import mavutil
 from swarmlink.adapters.mavlink.codec import mavlink
 from swarmlink.adapters.mavlink.transport import Address, UdpTransport
 from swarmlink.errors import OutputError, ParameterError
+from swarmlink.run.interrupts import raise_pending
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ def replay(run_dir: Path, stations: Sequence[Address], speed: float = 1.0,
     start = time.monotonic()
     with UdpTransport() as out:
         while (msg := log.recv_msg()) is not None:
+            raise_pending()
             if msg.get_type() == "BAD_DATA" or \
                     msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
                 continue

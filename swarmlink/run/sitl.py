@@ -40,7 +40,7 @@ from swarmlink.parts.clock import WallClock
 from swarmlink.parts.router import GcsRouter
 from swarmlink.run import build
 from swarmlink.run.children import Supervisor
-from swarmlink.run.interrupts import signal_name
+from swarmlink.run.interrupts import raise_pending, signal_name
 from swarmlink.run.outputs import Progress, write_outputs
 from swarmlink.run.recording import Recorder, StreamRecorder
 from swarmlink.run.scoring import keeping_up, lost_units, outcome, sum_counts
@@ -90,6 +90,7 @@ class Flight:
             self.stream.poll()
             self._route()
             self._faults()
+            raise_pending()
             progress(self.t_s, self.rec.landed_count())
             if self.rec.done(self.dead) or self.t_s >= self.scn.time_limit_s:
                 return self.t_s

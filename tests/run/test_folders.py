@@ -8,6 +8,7 @@ import os
 import signal
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from swarmlink import run as run_package
@@ -15,7 +16,9 @@ from swarmlink import scenario
 from swarmlink.cli import main
 from swarmlink.errors import LinkLostError
 from swarmlink.run import run
-from swarmlink.run.interrupts import Interrupted, signal_name, stop_signals
+from swarmlink.run.fast import FastSwarm
+from swarmlink.run.interrupts import Interrupted, raise_pending, signal_name, stop_signals
+from swarmlink.run.recording import Recorder
 
 DEFAULT = (Path(scenario.__file__).parent.parent / "data" / "default_scenario.toml").read_text()
 #: released at 0.5 m, all at one height: every unit lands within 3 s of sim time, so a whole
@@ -97,14 +100,70 @@ def test_a_run_that_fails_midway_keeps_what_it_wrote_marked_by_error_txt(tmp_pat
     assert (out / "error.txt").read_text() == "LinkLostError: bus remote:127.0.0.1:1 lost\n"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_stop_signals_raise_a_keyboard_interrupt_that_names_them(sig):
+    before = signal.getsignal(sig)
     with pytest.raises(KeyboardInterrupt) as info, stop_signals():
         os.kill(os.getpid(), sig)
         for _ in range(1000):  # the handler runs between bytecodes of the main thread
             pass
     assert isinstance(info.value, Interrupted) and signal_name(info.value) == signal.Signals(sig).name
-    assert signal.getsignal(sig) is signal.SIG_DFL  # restored after the block
+    assert signal.getsignal(sig) is before  # restored after the block
+
+
+def test_a_signal_ignored_before_the_run_stays_ignored():
+    """``nohup`` ignores SIGHUP, a shell's background job SIGINT: a run keeps it so."""
+    before = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with stop_signals():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGHUP)
+            for _ in range(1000):
+                pass
+            raise_pending()  # nothing arrived
+    finally:
+        signal.signal(signal.SIGHUP, before)
+
+
+class _SignalOnLookup(type):
+    """Attribute lookups on the class run Python code, as on an ``IntEnum`` such as ``Stage``;
+    here SIGTERM arrives during the one numpy makes for ``__array_ufunc__``."""
+
+    def __getattr__(cls, name: str) -> object:
+        if name == "__array_ufunc__":
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # the handler raises in here
+                pass
+        raise AttributeError(name)
+
+
+class _Operand(metaclass=_SignalOnLookup):
+    pass
+
+
+def test_a_stop_numpy_swallowed_is_raised_by_the_next_check():
+    after_the_comparison = []
+    with pytest.raises(Interrupted) as info, stop_signals():
+        np.zeros(3) == _Operand()  # noqa: B015 - numpy clears what the lookup raised
+        after_the_comparison.append(True)
+        raise_pending()
+    assert after_the_comparison and signal_name(info.value) == "SIGTERM"
+
+
+def test_a_fast_run_stops_a_step_after_a_swallowed_signal(tmp_path: Path, small_scenario):
+    """A fast run once finished as if never signalled: SIGTERM raised inside numpy's lookup of
+    ``__array_ufunc__`` on ``Stage`` in the formation law, and numpy dropped it."""
+    scn = small_scenario()
+    swarm = FastSwarm(scn, Recorder(tmp_path, scn))
+
+    def progress(t_s: float, landed: int) -> None:
+        if abs(t_s - 5.0) < 1e-6:
+            np.zeros(3) == _Operand()  # noqa: B015
+
+    with pytest.raises(Interrupted), stop_signals():
+        swarm.run(progress)
+    swarm.close()
+    assert 5.0 < swarm.t_s < 5.5  # the next step's check, not the end of the flight
 
 
 def test_outcome_json_is_written_whole(quick, tmp_path):

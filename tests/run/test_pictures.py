@@ -4,6 +4,7 @@ from what the run recorded (tracks, CAN log, outcome)."""
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import pytest
@@ -62,3 +63,13 @@ def test_the_film_shows_the_swarm_moving_and_its_radio_links(short_run, tmp_path
             first = im.convert("RGB").tobytes()
             im.seek(7)
             assert im.convert("RGB").tobytes() != first  # the swarm moved
+
+
+def test_a_run_stopped_before_any_tick_draws_its_pictures_without_a_warning(
+    short_run, tmp_path: Path
+) -> None:
+    scn, _, result, _ = short_run
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # matplotlib warned of a legend with nothing in it
+        for draw, name in ((pictures.plot, "plot.png"), (pictures.timeline, "timeline.png")):
+            assert draw(scn, [], result, tmp_path / name).stat().st_size > 0
