@@ -281,6 +281,7 @@ class Autopilot:
     setpoint_timeout_s: float = 1.0  # no setpoint for more than 1 s -> failsafe
     orbit_radius_m: float = 30.0  # position setpoints without a radius, and the failsafe orbit
     guided_airspeed_m_s: float | None = None  # MAV_CMD_DO_CHANGE_SPEED; None: cruise (best glide)
+    final_glide: bool = True  # False: circle a position target down to the ground
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.setpoint_timeout_s) and self.setpoint_timeout_s > 0.0):
@@ -365,7 +366,7 @@ class Autopilot:
                 self._final_course = None
             sp = PositionSetpoint(*self._failsafe_centre, radius_m=None, clockwise=True)
         assert sp is not None
-        if isinstance(sp, PositionSetpoint) and self._final_glide_due(s, sp):
+        if isinstance(sp, PositionSetpoint) and self.final_glide and self._final_glide_due(s, sp):
             bank, pitch = self._final_glide(s, sp)
         elif isinstance(sp, AttitudeSetpoint):
             bank = clamp(sp.roll_rad, -env.bank_max_rad, env.bank_max_rad)

@@ -22,6 +22,7 @@ from swarmlink.errors import ParameterError
 from swarmlink.parts.clock import Clock, StepClock, WallClock
 from swarmlink.parts.daemon import run_daemon
 from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
+from swarmlink.parts.vehicle.endpoint import PARAMS
 from swarmlink.parts.vehicle.loop import VehicleLoop
 from swarmlink.parts.vehicle.node import DEFAULT_HORIZON_S, make_node
 
@@ -52,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                    help="also push the stream to this listener (repeatable)")
     p.add_argument("--aircraft", default=DEFAULT_AIRCRAFT, help="JSBSim aircraft model name")
+    p.add_argument("--param", action="append", default=[], type=_param, metavar="NAME=VALUE",
+                   help=f"start with this parameter value (repeatable): {', '.join(PARAMS)}")
     p.add_argument("--lat", type=float, default=DEFAULT_LAT_DEG, help="release latitude, deg")
     p.add_argument("--lon", type=float, default=DEFAULT_LON_DEG, help="release longitude, deg")
     p.add_argument("--terrain-alt-m", type=float, default=DEFAULT_TERRAIN_M,
@@ -79,6 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError("no '='")
+        return name.strip(), float(value)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE ({err})") from None
+
+
 def make_loop(args: argparse.Namespace, clock: Clock | None = None) -> VehicleLoop:
     """Build the glider, endpoint, clock and socket the arguments describe."""
     if args.instance < 0 or args.instance > 254:
@@ -99,7 +112,7 @@ def make_loop(args: argparse.Namespace, clock: Clock | None = None) -> VehicleLo
     node = make_node(init, clock, args.instance + 1, args.aircraft, args.fdm_rate_hz, outs,
                      unix_epoch_s=time.time(), clock_from=clock_from,
                      horizon_s=DEFAULT_HORIZON_S if horizon is None else horizon,
-                     signing=signing_for())
+                     signing=signing_for(), params=dict(args.param))
     return VehicleLoop(node, UdpTransport(args.bind, port))
 
 

@@ -102,7 +102,19 @@ PARAMS: dict[str, ParamSpec] = {
     "SP_TIMEOUT_S": ParamSpec(1.0, 0.1, 60.0, "no setpoint for this long (sim s) -> failsafe"),
     "ORBIT_RADIUS_M": ParamSpec(30.0, 1.0, 10000.0, "orbit radius of position and failsafe modes"),
     "BANK_MAX_DEG": ParamSpec(45.0, 5.0, 60.0, "bank limit"),
+    "FINAL_GLIDE": ParamSpec(1.0, 0.0, 1.0, "1: land on a position target by a final glide; "
+                             "0: circle it down to the ground"),
 }
+
+
+def param_problem(name: str, value: float) -> str | None:
+    """Why ``name`` cannot be set to ``value`` (None: it can)."""
+    spec = PARAMS.get(name)
+    if spec is None:
+        return f"unknown parameter {name!r} (this SITL has {', '.join(PARAMS)})"
+    if not (math.isfinite(value) and spec.lo <= value <= spec.hi):
+        return f"{name}={value!r} outside [{spec.lo:g}, {spec.hi:g}]"
+    return None
 
 
 @dataclass(frozen=True)
@@ -533,15 +545,14 @@ class VehicleEndpoint:
             self._send_param(names.index(name))
 
     def _param_set(self, msg: mavlink.MAVLink_message, peer: Peer, events: list[Event]) -> None:
-        name = _param_name(msg.param_id)
-        spec = PARAMS.get(name)
-        if spec is None:
-            self.refuse("param_set", f"PARAM_SET of unknown parameter {name!r} from {peer!r}")
-            return
-        value = float(msg.param_value)
-        if not (math.isfinite(value) and spec.lo <= value <= spec.hi):
-            self.refuse("param_set", f"PARAM_SET {name}={value!r} from {peer!r} outside "
-                        f"[{spec.lo:g}, {spec.hi:g}]; kept {self.params[name]:g}")
+        name, value = _param_name(msg.param_id), float(msg.param_value)
+        why = param_problem(name, value)
+        if why is not None:
+            if name not in self.params:
+                self.refuse("param_set", f"PARAM_SET from {peer!r} refused: {why}")
+                return
+            self.refuse("param_set", f"PARAM_SET from {peer!r} refused: {why}; kept "
+                        f"{self.params[name]:g}")
         else:
             self.params[name] = value
             events.append(ParamChanged(name, value))

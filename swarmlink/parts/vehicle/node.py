@@ -11,9 +11,11 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Mapping
 
 from swarmlink.adapters.mavlink.codec import Signing, mavlink
 from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
+from swarmlink.errors import ParameterError
 from swarmlink.parts.clock import Clock, StepClock
 from swarmlink.parts.vehicle.airframe import DEFAULT_AIRCRAFT, InitialState
 from swarmlink.parts.vehicle.autopilot import PositionSetpoint
@@ -25,6 +27,7 @@ from swarmlink.parts.vehicle.endpoint import (
     SpeedChanged,
     StepRequested,
     VehicleEndpoint,
+    param_problem,
 )
 from swarmlink.parts.vehicle.fdm import Glider
 from swarmlink.parts.vehicle.modes import FlightMode
@@ -158,6 +161,8 @@ class SitlNode:
             ap.setpoint_timeout_s = value
         elif name == "ORBIT_RADIUS_M":
             ap.orbit_radius_m = value
+        elif name == "FINAL_GLIDE":
+            ap.final_glide = value >= 0.5
         elif name == "BANK_MAX_DEG":
             ap.envelope = dataclasses.replace(ap.envelope, bank_max_rad=math.radians(value))
 
@@ -181,10 +186,17 @@ def make_node(
     clock_from: Peer | None = None,
     horizon_s: float = DEFAULT_HORIZON_S,
     signing: Signing | None = None,
+    params: Mapping[str, float] | None = None,
 ) -> SitlNode:
-    """A vehicle released at ``init``: glider, endpoint (home = the ground under the release)."""
+    """A vehicle released at ``init``: glider, endpoint (home = the ground under the release).
+    ``params``: values of :data:`PARAMS` to start with, as a parameter file gives them."""
     glider = Glider(init, aircraft=aircraft, fdm_rate_hz=fdm_rate_hz)
     env = glider.autopilot.envelope
     endpoint = VehicleEndpoint(system_id, glider.home, unix_epoch_s=unix_epoch_s, signing=signing,
                                airspeed_limits_m_s=(env.airspeed_min_m_s, env.airspeed_max_m_s))
+    for name, value in (params or {}).items():
+        why = param_problem(name, value)
+        if why is not None:
+            raise ParameterError(f"vehicle {system_id}: {why}")
+        endpoint.params[name] = value
     return SitlNode(glider, endpoint, clock, outs, clock_from, horizon_s)

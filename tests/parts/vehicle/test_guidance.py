@@ -165,6 +165,20 @@ def test_position_setpoint_lands_on_the_point(
     assert math.hypot(n - north_m, e - east_m) <= 8.0, (n, e)
 
 
+def test_final_glide_0_circles_the_point_down_to_the_ground() -> None:
+    """FINAL_GLIDE = 0, as an autopilot without our final glide: it lands on its orbit."""
+    f = Flight(InitialState(47.0, 8.0, 430.0, heading_deg=90.0, airspeed_m_s=12.0,
+                            terrain_alt_m=400.0))
+    f.send(M.MAVLink_param_set_message(1, 1, b"FINAL_GLIDE", 0.0, M.MAV_PARAM_TYPE_REAL32))
+    target = position_global(40.0, 0.0)
+    while not f.node.glider.landed and f.node.time_s < 300.0:
+        f.fly(1.0, target)
+    g = f.node.glider
+    assert g.landed and not g.autopilot.on_final
+    e, n, _ = g.home_frame.to_local(*g.touchdown)
+    assert math.hypot(n - 40.0, e) > 10.0, (n, e)  # the final glide lands within 8 m
+
+
 def test_no_setpoint_for_more_than_1_s_flies_the_failsafe_orbit() -> None:
     f = Flight()
     f.fly(5.0, velocity(7.0, 0.0))

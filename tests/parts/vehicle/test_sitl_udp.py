@@ -178,6 +178,8 @@ def test_flood_of_bad_datagrams_is_counted_and_survived(swarmlink_sitl) -> None:
         (["--alt-m", "100", "--terrain-alt-m", "400"], "above the terrain"),
         (["--instance", "300"], "--instance"),
         (["--fdm-rate-hz", "0"], "fdm_rate_hz"),
+        (["--param", "ORBIT_RADIUS_M=0.5"], "vehicle 1: ORBIT_RADIUS_M=0.5 outside [1, 10000]"),
+        (["--param", "ORBIT_RADIUS=20"], "unknown parameter 'ORBIT_RADIUS' (this SITL has"),
     ],
 )
 def test_bad_cli_arguments_exit_2_naming_the_problem(

@@ -282,12 +282,13 @@ def test_parameter_protocol(ep: VehicleEndpoint) -> None:
     gcs = Gcs(ep)
     gcs.send(M.MAVLink_param_request_list_message(1, 1))
     values = {m.param_id: m.param_value for m in gcs.replies() if m.get_type() == "PARAM_VALUE"}
-    assert values == {"SP_TIMEOUT_S": 1.0, "ORBIT_RADIUS_M": 30.0, "BANK_MAX_DEG": 45.0}
+    assert values == {"SP_TIMEOUT_S": 1.0, "ORBIT_RADIUS_M": 30.0, "BANK_MAX_DEG": 45.0,
+                      "FINAL_GLIDE": 1.0}
     events = gcs.send(M.MAVLink_param_set_message(1, 1, b"ORBIT_RADIUS_M", 55.0,
                                                   M.MAV_PARAM_TYPE_REAL32))
     assert events == [ParamChanged("ORBIT_RADIUS_M", 55.0)]
     (pv,) = gcs.replies()
-    assert (pv.param_id, pv.param_value, pv.param_count) == ("ORBIT_RADIUS_M", 55.0, 3)
+    assert (pv.param_id, pv.param_value, pv.param_count) == ("ORBIT_RADIUS_M", 55.0, 4)
     # out of range: refused, the reply carries the value still in force
     assert gcs.send(M.MAVLink_param_set_message(1, 1, b"BANK_MAX_DEG", 89.0, 9)) == []
     (pv,) = gcs.replies()
