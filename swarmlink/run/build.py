@@ -8,7 +8,7 @@ host (:mod:`swarmlink.parts.radio.host`) and the swarm hub (:mod:`swarmlink.part
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -45,9 +45,15 @@ def vehicles(scn: Scenario, clock: Clock, outs: tuple[Address, ...]) -> list[Sit
     return [
         make_node(st, clock, system_id=k + 1, aircraft=scn.units.aircraft,
                   fdm_rate_hz=FDM_RATE_HZ, outs=outs, unix_epoch_s=scn.start_utc.timestamp(),
-                  signing=signing_for(scn.mavlink.signing_key))
+                  signing=signing_for(scn.mavlink.signing_key), params=vehicle_params(scn))
         for k, st in enumerate(release_states(scn))
     ]
+
+
+def vehicle_params(scn: Scenario) -> dict[str, float]:
+    """What each vehicle starts with that the scenario says (its parameter file)."""
+    return {"ORBIT_RADIUS_M": scn.units.orbit_radius_m,
+            "FINAL_GLIDE": 1.0 if scn.units.final_glide else 0.0}
 
 
 def agents(scn: Scenario) -> list[Agent]:
@@ -66,7 +72,8 @@ def hub_argv(scn: Scenario, bus: str, counters: str) -> list[str]:
 
 
 def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str, horizon_s: float,
-                 counters: str, also_out: Sequence[str] = ()) -> list[str]:
+                 counters: str, also_out: Sequence[str] = (),
+                 params: Mapping[str, float] | None = None) -> list[str]:
     """``swarmlink-sitl`` for unit k, lock-stepped: it waits for the orchestrator's SIM_STEP
     before it flies, so every unit is released at the same sim instant however long the
     processes took to start. Its clock is the orchestrator's alone (``out`` is where it streams
@@ -81,7 +88,8 @@ def vehicle_argv(k: int, st: InitialState, out: str, aircraft: str, horizon_s: f
     }  # fmt: skip
     return python_module("swarmlink.parts.vehicle", "--lockstep",
                          *(x for kv in flags.items() for x in kv),
-                         *(x for url in also_out for x in ("--out", url)))
+                         *(x for url in also_out for x in ("--out", url)),
+                         *(x for n, v in (params or {}).items() for x in ("--param", f"{n}={v!r}")))
 
 
 def agent_argv(

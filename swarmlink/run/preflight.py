@@ -54,12 +54,13 @@ def preflight(scn: Scenario) -> Preflight:
             f"{src}: areas[].units: {scn.n_units} units in all; at most {MAX_UNITS} fit the units' "
             f"MAVLink system ids and radio node ids (1..{MAX_UNITS})"
         )
-    guard = scn.controller.guard_m
+    guard, auto = scn.controller.guard_m, scn.controller.guard_from_vehicle
     try:
         guarded = guarded_areas(areas, guard)
     except ContourError as err:
+        said = f"{guard:g} (auto, from [units])" if auto else f"{guard:g}"
         raise ScenarioError(
-            f"{src}: controller.guard_m = {guard:g}: {err}; give a larger area or a smaller guard"
+            f"{src}: controller.guard_m = {said}: {err}; give a larger area or a smaller guard"
         ) from None
     u = scn.units
     try:

@@ -138,7 +138,8 @@ def _start(scn: Scenario, out_dir: Path, sup: Supervisor, listener: UdpTransport
     sitl_port = {}
     for k, st in enumerate(build.release_states(scn)):
         argv = build.vehicle_argv(k, st, out, scn.units.aircraft, scn.time_limit_s + HORIZON_SLACK_S,
-                                  str(out_dir / f"sitl-{k + 1}.json"), also)
+                                  str(out_dir / f"sitl-{k + 1}.json"), also,
+                                  build.vehicle_params(scn))
         c = sup.start(f"sitl-{k + 1}", argv, nice=UNIT_NICE)
         sitl_port[k] = c.ready.address("udp")[1]
     for k, port in sitl_port.items():

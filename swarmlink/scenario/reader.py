@@ -33,6 +33,7 @@ from swarmlink.scenario.schema import (
     Scenario,
     TrackFormat,
     UnitsSpec,
+    auto_guard_m,
     cross_check,
 )
 from swarmlink.scenario.shapes import SHAPE_SOURCES, read_shape
@@ -46,7 +47,7 @@ _OBSTACLE_KEYS = SHAPE_SOURCES + _PLACEMENT_KEYS
 _AREA_KEYS = ("name", "units", *SHAPE_SOURCES, *_PLACEMENT_KEYS, "weights")
 _UNITS_KEYS = (
     "release", "release_center_m", "release_spacing_m", "release_heading_deg", "alt_m", "layer_m",
-    "aircraft", "airspeed_m_s",
+    "aircraft", "airspeed_m_s", "orbit_radius_m", "final_glide",
 )  # fmt: skip
 _CONTROLLER_KEYS = (
     "output", "rate_hz", "mass_kg", "ref_speed_max_m_s", "d_0_m", "d_c_m", "peer_age_limit_s",
@@ -159,12 +160,15 @@ def _units(t: Table, d_0_m: float) -> UnitsSpec:
         aircraft=t.string("aircraft", "minisgs"),
         airspeed_m_s=t.number("airspeed_m_s", 12.0, gt=0),
         layer_m=t.number("layer_m", LAYER_PER_D0 * d_0_m, ge=0),
+        orbit_radius_m=t.number("orbit_radius_m", 30.0, ge=1.0, le=10000.0),  # the SITL's range
+        final_glide=t.boolean("final_glide", True),
     )
 
 
 def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
+    output = Output(t.string("output", "position", choices=tuple(Output)))
     return ControllerSpec(
-        output=Output(t.string("output", "position", choices=tuple(Output))),
+        output=output,
         rate_hz=t.number("rate_hz", 10.0, gt=0, le=MAX_RATE_HZ),
         mass_kg=t.number("mass_kg", 100.0, gt=0),
         ref_speed_max_m_s=t.number(
@@ -179,8 +183,21 @@ def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
         freeze_alt_m=t.number("freeze_alt_m", None, gt=0),
         switch_quorum=t.number("switch_quorum", 0.75, gt=0, le=1),
         switch_by_s=_switch_by_s(t),
-        guard_m=t.number("guard_m", 35.0, ge=0),
+        **_guard(t, units, output),
     )
+
+
+def _guard(t: Table, units: UnitsSpec, output: Output) -> dict[str, Any]:
+    """"auto" (the default): schema.auto_guard_m of the vehicle's parameters, estimated from
+    [units] and read from the vehicle by its agent; or metres, fixed."""
+    if t.raw("guard_m", "auto") == "auto":
+        guard = auto_guard_m(units.orbit_radius_m, units.final_glide, output)
+        return {"guard_m": guard, "guard_from_vehicle": True}
+    try:
+        return {"guard_m": t.number("guard_m", ge=0), "guard_from_vehicle": False}
+    except ScenarioError:
+        raise t.error("guard_m", f'expected "auto" or a number of metres ≥ 0, got '
+                      f"{show(t.raw('guard_m'))}") from None
 
 
 def _switch_by_s(t: Table) -> float | None:

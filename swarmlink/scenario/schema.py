@@ -58,6 +58,12 @@ REQUIRED_WEIGHTS = ("k_A1", "k_A2", "k_R2", "k_M")  # k_F defaults to thesis_dam
 #: Reference-point speed limit as a fraction of the glider's airspeed when not given (our choice:
 #: leaves the autopilot 20 % of airspeed to correct cross-track error).
 REF_SPEED_FRACTION = 0.8
+#: controller.guard_m = "auto" without a final glide: the vehicle's orbit radius plus this (a
+#: glider holds the orbit round a reference that has stopped to within a few metres)
+GUARD_MARGIN_M = 5.0
+#: controller.guard_m = "auto" with a final glide onto the point: our SITL's touchdowns were
+#: 1.1–5.4 m from it (docs/theory.md §17), and this is about three times that
+FINAL_GLIDE_GUARD_M = 15.0
 DEFAULT_SOURCE = "<default>"
 #: the instant fast mode's sim time 0 is dated at (tlog, SYSTEM_TIME) unless a scenario says:
 #: fixed, so that a seed's outputs stay byte-identical
@@ -82,6 +88,8 @@ class UnitsSpec:
     aircraft: str  # JSBSim model name
     airspeed_m_s: float
     layer_m: float = 0.0  # unit i is released i × layer_m above alt_m (altitude layers)
+    orbit_radius_m: float = 30.0  # each vehicle's ORBIT_RADIUS_M: the circle it flies round a point
+    final_glide: bool = True  # each vehicle's FINAL_GLIDE: it lands on its point, or circles down
 
 
 @dataclass(frozen=True)
@@ -100,6 +108,9 @@ class ControllerSpec:
     switch_quorum: float
     switch_by_s: float | None  # a unit still in stage 1 this long after release switches; None: "auto"
     guard_m: float  # reference points keep this far inside an area: the vehicle circles them
+    #: guard_m = "auto": :func:`auto_guard_m` of what the agent reads from its vehicle; guard_m
+    #: is then the estimate from units.orbit_radius_m and units.final_glide
+    guard_from_vehicle: bool = False
 
 
 #: The swarm's RF channel (docs/theory.md §22): R_0 at 10 cm with a CC2591-class range
@@ -314,6 +325,15 @@ class Scenario:
         assert isinstance(out, dict)
         return out
 
+
+
+def auto_guard_m(orbit_radius_m: float, final_glide: bool, output: Output) -> float:
+    """``guard_m = "auto"``: how far from its reference a vehicle may touch down. On the point
+    after a final glide onto a position target; anywhere on its orbit without one, or when it is
+    sent velocities or attitudes (docs/theory.md §17)."""
+    if final_glide and output == Output.POSITION:
+        return FINAL_GLIDE_GUARD_M
+    return orbit_radius_m + GUARD_MARGIN_M
 
 
 def guarded_areas(areas: Sequence[Area], guard_m: float) -> tuple[Area, ...]:

@@ -44,8 +44,12 @@ REFUSED = {
     "an airspeed outside the envelope": (_in_units(DEFAULT, "airspeed_m_s", "80.0"),
                                          "units.airspeed_m_s = 80: expected minisgs's envelope"),
     "an area the guard empties": (
-        _edit(_edit(DEFAULT, "units", "20"), "shape", "{ a = 4, b = 1, c = 0, d = 10, K = 1000 }"),
+        _edit(_edit(_edit(DEFAULT, "units", "20"), "shape", "{ a = 4, b = 1, c = 0, d = 10, K = 1000 }"),
+              "guard_m", "35.0"),
         "controller.guard_m = 35: field: nothing (or several pieces) left after an inset"),
+    "an area the automatic guard empties": (
+        _edit(_edit(DEFAULT, "units", "20"), "shape", "{ a = 4, b = 1, c = 0, d = 4, K = 1000 }"),
+        "controller.guard_m = 15 (auto, from [units]): field: nothing (or several pieces) left"),
     "more units than ids": (_edit(DEFAULT, "units", "500"),
                             f"500 units in all; at most {MAX_UNITS} fit"),
     "a controller rate no vehicle reads": (_edit(DEFAULT, "rate_hz", "1e6"),

@@ -488,3 +488,26 @@ def test_a_timed_fast_swarm_says_where_its_wall_time_went(tmp_path: Path, small_
         for s in (swarm, plain):
             s.close()
         rec.close()
+
+
+def test_the_vehicles_fly_the_scenarios_orbit_and_the_agents_inset_by_it(tmp_path: Path,
+                                                                          scenario_text):
+    """units.orbit_radius_m and final_glide are each vehicle's ORBIT_RADIUS_M and FINAL_GLIDE;
+    each agent reads them back from its vehicle over the parameter protocol and keeps guard_m =
+    orbit + 5 m ("auto", circling down)."""
+    text = scenario_text(orbit_radius_m="20.0", final_glide="false")
+    scn = scenario.loads(text, "orbit.toml").with_overrides(units=2)
+    assert scn.controller.guard_m == 25.0
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec)
+    try:
+        while swarm.t_s < 2.0:
+            swarm.step()
+        ap = [v.node.glider.autopilot for v in swarm.vehicles]
+        assert [(a.orbit_radius_m, a.final_glide) for a in ap] == [(20.0, False), (20.0, False)]
+        assert [v.node.endpoint.params["ORBIT_RADIUS_M"] for v in swarm.vehicles] == [20.0, 20.0]
+        assert all(not a.agent.endpoint.pending_params and a.agent.cfg.controller.guard_m == 25.0
+                   for a in swarm.agents)  # asked, answered, and the estimate was right
+    finally:
+        swarm.close()
+        rec.close()

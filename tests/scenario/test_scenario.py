@@ -46,6 +46,11 @@ BAD = [
     # wrong type: a string where a bool is expected
     pytest.param(BASE + '[outputs]\ntlog = "yes"\n', "outputs.tlog",
                  "expected true or false, got 'yes'", id="bool-str"),
+    # guard_m: "auto" or metres
+    pytest.param(BASE + '[controller]\nguard_m = "wide"\n', "controller.guard_m",
+                 "expected \"auto\" or a number of metres ≥ 0, got 'wide'", id="guard-word"),
+    pytest.param(BASE + "[units]\norbit_radius_m = 0.5\n", "units.orbit_radius_m",
+                 "expected a finite number ≥ 1 and ≤ 10000, got 0.5", id="orbit-small"),
     # NaN is never a valid number
     pytest.param(BASE + "[scenario]\nspeedup = nan\n", "scenario.speedup", "got nan", id="nan"),
     # inf only where the schema says so (d_c_m, range_m)
@@ -257,12 +262,25 @@ def test_default_file_spells_every_key_out():
     )
     d = scenario.default().to_dict()
     assert set(raw["scenario"]) == {"name", "seed", "mode", "speedup", "time_limit_s", "start_utc"}
+    resolved_only = {"guard_from_vehicle"}  # what guard_m = "auto" resolved to, beside the metres
     for table in ("units", "controller", "radio", "outputs"):
-        assert set(raw[table]) == set(d[table]), table
+        assert set(raw[table]) == set(d[table]) - resolved_only, table
+    assert d["controller"]["guard_from_vehicle"] is True and d["controller"]["guard_m"] == 15.0
     assert set(raw["origin"]) == set(d["origin"])
     assert set(raw["areas"][0]) == {"name", "units", "shape", "center_m", "rotation_deg", "weights"}
     assert set(raw["areas"][0]["shape"]) == set(APPENDIX_KEYS)
     assert raw["obstacles"] == []
+
+
+def test_the_guard_is_where_a_vehicle_may_land_unless_given_in_metres(tmp_path):
+    glide = _loads(BASE + "[units]\norbit_radius_m = 20.0\n", tmp_path).controller
+    assert (glide.guard_m, glide.guard_from_vehicle) == (15.0, True)  # on its point
+    circling = BASE + "[units]\norbit_radius_m = 20.0\nfinal_glide = false\n"
+    assert _loads(circling, tmp_path).controller.guard_m == 25.0  # anywhere on its orbit
+    velocity = BASE + '[controller]\noutput = "velocity"\n'  # no point to glide onto
+    assert _loads(velocity, tmp_path).controller.guard_m == 35.0
+    fixed = _loads(BASE + "[controller]\nguard_m = 12.5\n", tmp_path).controller
+    assert (fixed.guard_m, fixed.guard_from_vehicle) == (12.5, False)
 
 
 def test_omitted_tables_take_the_default_files_values(tmp_path):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 from swarmlink.adapters.mavlink.codec import Signing, signing_for
 from swarmlink.errors import ParameterError
@@ -31,6 +31,8 @@ class AgentConfig:
     #: still in stage 1 this long after release (its first own position): switch on its own
     #: (docs/theory.md §9.1); inf: never, as the thesis' rule
     switch_by_s: float = math.inf
+    #: what it was built from: with guard_m = "auto" it is built again for the vehicle's guard
+    scenario: Scenario | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         n = len(self.assignment)
@@ -71,7 +73,20 @@ class AgentConfig:
             obstacles=tuple(scn.obstacle_contours()),
             signing=signing_for(scn.mavlink.signing_key),
             switch_by_s=switch_by_s(scn, steered),
+            scenario=scn,
         )
+
+    @property
+    def guard_from_vehicle(self) -> bool:
+        """The guard is to follow how the vehicle lands, as it says (``guard_m = "auto"``)."""
+        return self.scenario is not None and self.controller.guard_from_vehicle
+
+    def with_guard(self, guard_m: float) -> AgentConfig:
+        """This unit's config with its areas inset by ``guard_m`` instead (docs/theory.md §17)."""
+        if self.scenario is None:
+            raise ParameterError("agent: a config built by hand has no scenario to inset again")
+        scn = replace(self.scenario, controller=replace(self.scenario.controller, guard_m=guard_m))
+        return AgentConfig.from_scenario(scn, self.unit)
 
     @property
     def system_id(self) -> int:

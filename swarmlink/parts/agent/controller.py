@@ -88,13 +88,8 @@ class Controller:
     controller rate once there is an own position."""
 
     def __init__(self, cfg: AgentConfig):
-        self.cfg = cfg
-        ctl = cfg.controller
         self.n_units = len(cfg.assignment)
-        self.form = Formation(
-            list(cfg.areas), np.asarray(cfg.assignment), cfg.obstacles, ctl.freeze_alt_m,
-            ctl.switch_quorum, cfg.switch_by_s,
-        )  # fmt: skip
+        self.use_config(cfg)
         self.own: Fix | None = None
         self.released_s: float | None = None  # the first own position: the unit's release
         self.peers: dict[int, Fix] = {}  # unit -> its vehicle's last GLOBAL_POSITION_INT heard
@@ -106,6 +101,16 @@ class Controller:
         self.landed = False
         self._last_step_s: float | None = None  # when the reference last moved
         self._geodetic_last: tuple[complex, float, float] | None = None
+
+    def use_config(self, cfg: AgentConfig) -> None:
+        """Steer by ``cfg`` from now on: its areas, their stage-1 circles, its fallback switch.
+        The stage latch starts again, so only before any unit has switched."""
+        ctl = cfg.controller
+        self.cfg = cfg
+        self.form = Formation(
+            list(cfg.areas), np.asarray(cfg.assignment), cfg.obstacles, ctl.freeze_alt_m,
+            ctl.switch_quorum, cfg.switch_by_s,
+        )  # fmt: skip
 
     @property
     def stage(self) -> int:

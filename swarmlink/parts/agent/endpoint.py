@@ -2,13 +2,15 @@
 out. The controller never sees MAVLink, as the SITL's autopilot never does.
 
 * From its vehicle: GLOBAL_POSITION_INT (kept, and forwarded to the swarm at most every
-  ``SWARM_PERIOD_S``), EXTENDED_SYS_STATE (landed), COMMAND_ACK of the commands it asks.
+  ``SWARM_PERIOD_S``), EXTENDED_SYS_STATE (landed), COMMAND_ACK of the commands it asks,
+  PARAM_VALUE of the parameters it asks for.
 * From the swarm network: peers' GLOBAL_POSITION_INT, their agents' reference points
   (POSITION_TARGET_GLOBAL_INT, MAVLink's "current commanded position", component
   MAV_COMP_ID_ONBOARD_COMPUTER) and stages (HEARTBEAT ``custom_mode``). Anything else, or from a
   system id that is not a peer's, is counted in ``rejected_peer_msgs`` and dropped.
 * To its vehicle: the setpoints, and until ACKed, once per ``COMMAND_RETRY_S``: fly the scenario's
-  airspeed when guided (MAV_CMD_DO_CHANGE_SPEED) and no ATTITUDE stream (SET_MESSAGE_INTERVAL −1).
+  airspeed when guided (MAV_CMD_DO_CHANGE_SPEED) and no ATTITUDE stream (SET_MESSAGE_INTERVAL −1);
+  until answered, PARAM_REQUEST_READ of the parameters asked for (:meth:`AgentEndpoint.ask_param`).
 """
 
 from __future__ import annotations
@@ -60,7 +62,15 @@ class PeerStage:
     stage: Stage
 
 
-VehicleEvent = OwnPosition | OwnLanded
+@dataclass(frozen=True)
+class OwnParam:
+    """The vehicle's PARAM_VALUE: the value in force (an answer, or after anyone's PARAM_SET)."""
+
+    name: str
+    value: float
+
+
+VehicleEvent = OwnPosition | OwnLanded | OwnParam
 SwarmEvent = PeerPosition | PeerReference | PeerStage
 
 
@@ -82,6 +92,7 @@ class AgentEndpoint:
             M.MAV_CMD_DO_CHANGE_SPEED: (0.0, airspeed_m_s, -1.0),
             M.MAV_CMD_SET_MESSAGE_INTERVAL: (float(M.MAVLINK_MSG_ID_ATTITUDE), -1.0),
         }
+        self.pending_params: set[str] = set()  # asked for, not yet answered
 
     # --- in ---------------------------------------------------------------------------------------
     def from_vehicle(self, data: bytes, now_s: float) -> list[VehicleEvent]:
@@ -105,6 +116,9 @@ class AgentEndpoint:
             elif kind == "COMMAND_ACK" and msg.command in self.pending_commands:
                 if msg.result == M.MAV_RESULT_ACCEPTED:
                     self.pending_commands.pop(msg.command)
+            elif kind == "PARAM_VALUE":
+                self.pending_params.discard(msg.param_id)  # pymavlink's str, NULs cut
+                events.append(OwnParam(msg.param_id, float(msg.param_value)))
         return events
 
     def from_swarm(self, data: bytes) -> list[SwarmEvent]:
@@ -149,14 +163,22 @@ class AgentEndpoint:
             self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
         return out
 
+    def ask_param(self, name: str) -> None:
+        """Ask the vehicle for ``name`` with :meth:`commands` until a PARAM_VALUE of it comes."""
+        self.pending_params.add(name)
+
     def commands(self, now_s: float) -> list[bytes]:
-        """The commands not yet ACKed, when their retry is due."""
-        if not self.pending_commands or now_s < self._next_command_s:
+        """The commands not yet ACKed and the parameters not yet answered, when their retry is
+        due."""
+        if not (self.pending_commands or self.pending_params) or now_s < self._next_command_s:
             return []
         self._next_command_s = now_s + COMMAND_RETRY_S
+        target = self.system_id, M.MAV_COMP_ID_AUTOPILOT1
         return [
-            self.encoder.pack(command_long(self.system_id, M.MAV_COMP_ID_AUTOPILOT1, cmd, *p))
-            for cmd, p in self.pending_commands.items()
+            *(self.encoder.pack(command_long(*target, cmd, *p))
+              for cmd, p in self.pending_commands.items()),
+            *(self.encoder.pack(M.MAVLink_param_request_read_message(*target, name.encode(), -1))
+              for name in sorted(self.pending_params)),
         ]
 
     def reference_due(self, now_s: float) -> bool:

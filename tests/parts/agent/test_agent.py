@@ -12,7 +12,7 @@ from swarmlink.adapters.mavlink.codec import Encoder, mavlink
 from swarmlink.adapters.mavlink.messages import POSITION_ONLY, VELOCITY_ONLY
 from swarmlink.parts.agent.config import AgentConfig, guarded_areas
 from swarmlink.parts.agent.endpoint import COMP_AGENT
-from swarmlink.parts.agent.node import Agent
+from swarmlink.parts.agent.node import GUARD_SETTLE_S, Agent
 
 M = mavlink
 SCN = scenario.default().with_overrides(units=3)
@@ -153,3 +153,50 @@ def test_the_agents_judge_the_switch_on_the_circle_of_the_area_they_steer_into()
     assert radius == pytest.approx(real.stage1_circle[1] - default.controller.guard_m, abs=0.5)
     rim = centre + radius * np.exp(1j * np.linspace(0, 2 * np.pi, 64, endpoint=False))
     assert area.contour.winding_number(rim * (1 - 1e-6)).all()
+
+
+def _param_value(name: str, value: float) -> bytes:
+    return Encoder(1, 1).pack(M.MAVLink_param_value_message(name.encode(), value,
+                                                            M.MAV_PARAM_TYPE_REAL32, 4, 1))
+
+
+def test_the_guard_is_asked_for_until_the_release_is_under_way(position_datagram, parse_datagrams,
+                                                                caplog):
+    """An autopilot that knows ORBIT_RADIUS_M but not our FINAL_GLIDE: both asked once a second
+    for GUARD_SETTLE_S after the release; then it counts as circling down, on its orbit."""
+    agent = Agent(AgentConfig.from_scenario(SCN, 0))
+    asked = []
+    for k in range(80):
+        t = k / 10
+        agent.on_vehicle(position_datagram(1, -800 + t, 0, t_ms=int(t * 1000)), t)
+        if k == 25:
+            agent.on_vehicle(_param_value("ORBIT_RADIUS_M", 40.0), t)
+        msgs = parse_datagrams(agent.tick(t + 0.05).to_vehicle)
+        asked += [(t, m.param_id) for m in msgs if m.get_type() == "PARAM_REQUEST_READ"
+                  and m.target_system == 1]
+    assert GUARD_SETTLE_S == 5.0
+    assert [t for t, p in asked if p == "FINAL_GLIDE"] == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert [t for t, p in asked if p == "ORBIT_RADIUS_M"] == [0.0, 1.0, 2.0]  # then answered
+    assert agent.cfg.controller.guard_m == 45.0 and "inset by 45 m" in caplog.text
+    agent.on_vehicle(_param_value("ORBIT_RADIUS_M", 50.0), 8.1)  # too late: under way
+    assert agent.cfg.controller.guard_m == 45.0 and "ORBIT_RADIUS_M is now 50" in caplog.text
+
+
+def test_a_vehicle_that_says_nothing_keeps_the_scenarios_guard(position_datagram, caplog):
+    agent = Agent(AgentConfig.from_scenario(SCN, 0))
+    for k in range(60):
+        agent.on_vehicle(position_datagram(1, -800 + k / 10, 0, t_ms=100 * k), k / 10)
+        agent.tick(k / 10 + 0.05)
+    assert not agent.endpoint.pending_params and agent.cfg.controller.guard_m == 15.0
+    assert "no ORBIT_RADIUS_M from its vehicle; the areas stay inset by 15 m" in caplog.text
+
+
+def test_a_fixed_guard_asks_the_vehicle_nothing(position_datagram, parse_datagrams):
+    fixed = dataclasses.replace(SCN, controller=dataclasses.replace(
+        SCN.controller, guard_m=20.0, guard_from_vehicle=False))
+    agent = Agent(AgentConfig.from_scenario(fixed, 0))
+    agent.on_vehicle(position_datagram(1, -800, 0), 0.0)
+    assert not [m for m in parse_datagrams(agent.tick(0.1).to_vehicle)
+                if m.get_type() == "PARAM_REQUEST_READ"]
+    agent.on_vehicle(_param_value("ORBIT_RADIUS_M", 50.0), 0.2)
+    assert agent.cfg.controller.guard_m == 20.0

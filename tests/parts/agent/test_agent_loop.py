@@ -103,3 +103,34 @@ def test_forged_vehicle_messages_from_another_address_are_dropped_and_counted(po
         assert not loop.agent.controller.landed
         assert loop.agent.own is not None and loop.agent.own.time_boot_ms == 100
     loop.close()
+
+
+@pytest.mark.parametrize("orbit_m, final_glide, guard_m", [(50.0, 0, 55.0), (50.0, 1, 15.0)])
+def test_the_guard_follows_how_its_vehicle_says_it_lands(swarmlink_sitl, orbit_m, final_glide,
+                                                          guard_m):
+    """guard_m = "auto": the agent asks its vehicle for ORBIT_RADIUS_M and FINAL_GLIDE over the
+    parameter protocol. Circling down it may land anywhere on its orbit: inset by the orbit +
+    5 m; gliding onto its point, 15 m, the scenario's estimate for our SITL (docs/theory.md §17)."""
+    sitl = swarmlink_sitl(lockstep=True, release=release_states(SCN)[0],
+                          args=("--param", f"ORBIT_RADIUS_M={orbit_m}",
+                                "--param", f"FINAL_GLIDE={final_glide}"))
+    loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), UdpTransport(),
+                     ("127.0.0.1", sitl.address[1]), UdpTransport(), None, None,
+                     FollowClock(WallClock(1.0)))
+    assert loop.agent.cfg.controller.guard_m == 15.0 and loop.agent.endpoint.pending_params
+    try:
+        end = time.monotonic() + WAIT_S
+        k = 0
+        while loop.agent.endpoint.pending_params and time.monotonic() < end:
+            sitl.station.step_to(0.1 * k)
+            k += 1
+            loop.wait(0.05)
+            loop.poll()
+        assert not loop.agent.endpoint.pending_params  # answered
+    finally:
+        loop.close()
+    cfg = loop.agent.cfg
+    assert cfg.controller.guard_m == guard_m
+    guarded = AgentConfig.from_scenario(SCN, 0).with_guard(guard_m)
+    assert cfg.areas[0].circle == guarded.areas[0].circle  # the stage-1 circle of that inset
+    assert loop.agent.controller.form.areas[0].circle == guarded.areas[0].circle
