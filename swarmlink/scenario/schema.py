@@ -107,7 +107,7 @@ class ControllerSpec:
     freeze_alt_m: float | None  # None: no freeze stage (§4.4.2)
     switch_quorum: float
     switch_by_s: float | None  # a unit still in stage 1 this long after release switches; None: "auto"
-    guard_m: float  # reference points keep this far inside an area: the vehicle circles them
+    guard_m: float  # reference points keep this far inside an area, so touchdowns land inside
     #: guard_m = "auto": :func:`auto_guard_m` of what the agent reads from its vehicle; guard_m
     #: is then the estimate from units.orbit_radius_m and units.final_glide
     guard_from_vehicle: bool = False
@@ -338,9 +338,10 @@ def auto_guard_m(orbit_radius_m: float, final_glide: bool, output: Output) -> fl
 
 def guarded_areas(areas: Sequence[Area], guard_m: float) -> tuple[Area, ...]:
     """The areas the agents steer reference points into: each inset by ``guard_m``, so a glider
-    circling its reference lands inside the real area. The weights stay the real area's; the
-    stage-1 circle is the inset's own (or the one given by hand), so "gathered" and "inside" are
-    judged on the contour the references are steered into (docs/theory.md §5, §17)."""
+    landing near its reference lands inside the real area (:func:`auto_guard_m`). The weights
+    stay the real area's; the stage-1 circle is the inset's own (or the one given by hand), so
+    "gathered" and "inside" are judged on the contour the references are steered into
+    (docs/theory.md §5, §17)."""
     return tuple(Area(a.contour.inset(guard_m), a.params, a.stage1_circle) for a in areas)
 
 
