@@ -45,7 +45,8 @@ def position(scn: scenario.Scenario, sysid: int, east: float, north: float, t_ms
 
 def agent_latency(n: int, ticks: int = 400) -> tuple[float, float]:
     scn = scenario.default().with_overrides(units=n)
-    agent = Agent(AgentConfig.from_scenario(scn, 0))
+    fixed = dataclasses.replace(scn.controller, guard_from_vehicle=False)  # no vehicle to ask
+    agent = Agent(AgentConfig.from_scenario(dataclasses.replace(scn, controller=fixed), 0))
     z0 = scn.release_positions()
     for j in range(1, n):
         agent.on_swarm(position(scn, j + 1, z0[j].real, z0[j].imag, 0), 0.0)
