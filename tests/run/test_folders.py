@@ -154,7 +154,8 @@ def test_a_fast_run_stops_a_step_after_a_swallowed_signal(tmp_path: Path, small_
     """A fast run once finished as if never signalled: SIGTERM raised inside numpy's lookup of
     ``__array_ufunc__`` on ``Stage`` in the formation law, and numpy dropped it."""
     scn = small_scenario()
-    swarm = FastSwarm(scn, Recorder(tmp_path, scn))
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec)
 
     def progress(t_s: float, landed: int) -> None:
         if abs(t_s - 5.0) < 1e-6:
@@ -163,6 +164,7 @@ def test_a_fast_run_stops_a_step_after_a_swallowed_signal(tmp_path: Path, small_
     with pytest.raises(Interrupted), stop_signals():
         swarm.run(progress)
     swarm.close()
+    rec.close()
     assert 5.0 < swarm.t_s < 5.5  # the next step's check, not the end of the flight
 
 
