@@ -96,10 +96,11 @@ class Agent:
         if name not in GUARD_PARAMS or not self.cfg.guard_from_vehicle or not math.isfinite(value):
             return
         if not self._guard_open(now_s):
-            if self._guard_params.get(name) != value:
+            if self._guard_params.get(name) != value:  # once per change, not per PARAM_VALUE
                 log.warning("unit %d: its vehicle's %s is now %g; the areas stay inset by %g m "
                             "(set it before the release)", self.cfg.system_id, name, value,
                             self.cfg.controller.guard_m)
+            self._guard_params[name] = value  # nothing settles the guard any more
             return
         self._guard_params[name] = value
         if not self.endpoint.pending_params:  # both answered

@@ -180,6 +180,8 @@ def test_the_guard_is_asked_for_until_the_release_is_under_way(position_datagram
     assert agent.cfg.controller.guard_m == 45.0 and "inset by 45 m" in caplog.text
     agent.on_vehicle(_param_value("ORBIT_RADIUS_M", 50.0), 8.1)  # too late: under way
     assert agent.cfg.controller.guard_m == 45.0 and "ORBIT_RADIUS_M is now 50" in caplog.text
+    agent.on_vehicle(_param_value("ORBIT_RADIUS_M", 50.0), 9.0)  # a station listing the params
+    assert caplog.text.count("ORBIT_RADIUS_M is now 50") == 1  # said once per change
 
 
 def test_a_vehicle_that_says_nothing_keeps_the_scenarios_guard(position_datagram, caplog):
