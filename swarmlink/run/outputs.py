@@ -81,7 +81,8 @@ def _release_text(scn: Scenario) -> str:
     alt = scn.release_altitudes_m()
     if alt.min() == alt.max():
         return f"{alt.min():g} m"
-    return f"{alt.min():g}–{alt.max():g} m, layers {scn.units.layer_m:g} m apart"
+    shared = "" if scn.units.layers is None else f" ({len(np.unique(alt))} shared)"
+    return f"{alt.min():g}–{alt.max():g} m, layers {scn.units.layer_m:g} m apart{shared}"
 
 
 def _files(out_dir: Path) -> list[str]:

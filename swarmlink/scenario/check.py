@@ -28,7 +28,8 @@ def summary(s: Scenario, areas: list[Area], obstacles: list[Contour]) -> str:
     lines.append(
         f"  release: {u.release} of {s.n_units} at ({u.release_center_m[0]:g}, "
         f"{u.release_center_m[1]:g}) m, spacing {u.release_spacing_m:g} m, heading "
-        f"{u.release_heading_deg:g}°, alt {u.alt_m:g} m + {u.layer_m:g} m layers; {u.aircraft} at "
+        f"{u.release_heading_deg:g}°, alt {u.alt_m:g} m + {u.layer_m:g} m layers "
+        f"({'one each' if u.layers is None else u.layers}); {u.aircraft} at "
         f"{u.airspeed_m_s:g} m/s"
     )
     freeze = "none" if ctl.freeze_alt_m is None else f"{ctl.freeze_alt_m:g} m"

@@ -47,7 +47,7 @@ _OBSTACLE_KEYS = SHAPE_SOURCES + _PLACEMENT_KEYS
 _AREA_KEYS = ("name", "units", *SHAPE_SOURCES, *_PLACEMENT_KEYS, "weights")
 _UNITS_KEYS = (
     "release", "release_center_m", "release_spacing_m", "release_heading_deg", "alt_m", "layer_m",
-    "aircraft", "airspeed_m_s", "orbit_radius_m", "final_glide",
+    "layers", "aircraft", "airspeed_m_s", "orbit_radius_m", "final_glide",
 )  # fmt: skip
 _CONTROLLER_KEYS = (
     "output", "rate_hz", "mass_kg", "ref_speed_max_m_s", "d_0_m", "d_c_m", "peer_age_limit_s",
@@ -160,9 +160,21 @@ def _units(t: Table, d_0_m: float) -> UnitsSpec:
         aircraft=t.string("aircraft", "minisgs"),
         airspeed_m_s=t.number("airspeed_m_s", 12.0, gt=0),
         layer_m=t.number("layer_m", LAYER_PER_D0 * d_0_m, ge=0),
+        layers=_layers(t),
         orbit_radius_m=t.number("orbit_radius_m", 30.0, ge=1.0, le=10000.0),  # the SITL's range
         final_glide=t.boolean("final_glide", True),
     )
+
+
+def _layers(t: Table) -> int | None:
+    """"each" (the default, None: every unit its own layer), or how many layers the units share."""
+    if t.raw("layers", "each") == "each":
+        return None
+    try:
+        return t.integer("layers", ge=1)
+    except ScenarioError:
+        raise t.error("layers", f'expected "each" or an integer ≥ 1, got '
+                      f"{show(t.raw('layers'))}") from None
 
 
 def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:

@@ -87,7 +87,8 @@ class UnitsSpec:
     alt_m: float  # release altitude above the origin's ground (of the lowest unit)
     aircraft: str  # JSBSim model name
     airspeed_m_s: float
-    layer_m: float = 0.0  # unit i is released i × layer_m above alt_m (altitude layers)
+    layer_m: float = 0.0  # layer j is j × layer_m above alt_m (altitude layers)
+    layers: int | None = None  # how many layers the units share; None: one each
     orbit_radius_m: float = 30.0  # each vehicle's ORBIT_RADIUS_M: the circle it flies round a point
     final_glide: bool = True  # each vehicle's FINAL_GLIDE: it lands on its point, or circles down
 
@@ -267,13 +268,34 @@ class Scenario:
         return centre + s * ((col - (cols - 1) / 2.0) * right + ((rows - 1) / 2.0 - row) * fwd)
 
     def release_altitudes_m(self) -> np.ndarray:
-        """(N,) release altitude above the origin's ground: unit i at alt_m + i × layer_m.
+        """(N,) release altitude above the origin's ground: alt_m + layer × layer_m.
 
         Altitude layers keep gliders apart in the air (docs/theory.md §17): gliders of one type at
         one airspeed sink alike (all 12 of the default run stay within 5 m of each other's descent
         the whole flight), so two units released ``layer_m`` apart stay about that far apart
         vertically, wherever their orbits cross, until the lower one lands."""
-        return self.units.alt_m + self.units.layer_m * np.arange(self.n_units)
+        return self.units.alt_m + self.units.layer_m * self.release_layers()
+
+    def release_layers(self) -> np.ndarray:
+        """(N,) each unit's altitude layer: unit k its own (layer k) unless ``units.layers`` caps
+        the count, and then the layer whose units are farthest from it at release.
+
+        Greedy in unit order: a layer with no unit yet is farthest of all, so the first L units take
+        layers 0 … L − 1 and the rest join the layer whose nearest member is farthest (ties to the
+        lower layer). Units that share a layer rely on horizontal distance alone; released far
+        apart, they stay so (docs/theory.md §17, "Separation in the air")."""
+        n = self.n_units
+        count = n if self.units.layers is None else min(self.units.layers, n)
+        z = self.release_positions()
+        layer = np.empty(n, dtype=int)
+        nearest = np.full(count, np.inf)  # per layer: distance from unit k to its nearest member
+        for k in range(n):
+            if k:
+                d = np.abs(z[:k] - z[k])
+                nearest = np.full(count, np.inf)
+                np.minimum.at(nearest, layer[:k], d)
+            layer[k] = int(np.argmax(nearest))
+        return layer
 
     def release_headings_deg(self) -> np.ndarray:
         """(N,) compass heading at release: line/grid the pattern's heading; ring towards the centre."""
@@ -320,7 +342,8 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able resolved scenario: every field in declaration order, inf as "inf", paths as
-        strings, origin as {lat_deg, lon_deg, alt_m}, weights None as "auto"."""
+        strings, origin as {lat_deg, lon_deg, alt_m}, weights None as "auto", layers None as
+        "each"."""
         out = jsonable(self)
         assert isinstance(out, dict)
         return out
@@ -441,6 +464,8 @@ def jsonable(value: Any) -> Any:
             out["weights"] = "auto"
         if isinstance(value, ControllerSpec) and value.switch_by_s is None:
             out["switch_by_s"] = "auto"
+        if isinstance(value, UnitsSpec) and value.layers is None:
+            out["layers"] = "each"
         return out
     if isinstance(value, float) and math.isinf(value):
         return "inf" if value > 0 else "-inf"

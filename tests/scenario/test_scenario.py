@@ -486,3 +486,28 @@ def test_units_are_released_in_altitude_layers_of_one_and_a_half_d0_unless_told(
     assert set(flat.release_altitudes_m()) == {flat.units.alt_m}
     with pytest.raises(ScenarioError, match="layer_m"):
         _loads(text.replace("[controller]", "[units]\nlayer_m = -1\n[controller]"), tmp_path)
+
+
+def test_shared_layers_keep_the_units_of_one_layer_far_apart_at_release(tmp_path):
+    """docs/theory.md §17: units.layers = L caps the layers; each unit joins the layer whose
+    nearest member is farthest from it, so a 10 × 10 grid 60 m apart in 12 layers spans 11 layers
+    of height, and no two units of one layer start closer than two grid steps diagonally."""
+    grid = ORIGIN + "[[areas]]\nname = 'a'\nunits = 100\nshape = { a = 5, b = 1, c = 0.5, d = 160 }\n"
+    grid += "[units]\nrelease = 'grid'\n"
+    each = _loads(grid, tmp_path)
+    assert each.units.layers is None and list(each.release_layers()) == list(range(100))
+    shared = _loads(grid + "layers = 12\n", tmp_path)
+    layer, z = shared.release_layers(), shared.release_positions()
+    assert sorted(set(layer)) == list(range(12)) and list(layer[:12]) == list(range(12))
+    same = layer[:, None] == layer[None, :]
+    np.fill_diagonal(same, False)
+    closest = np.abs(z[:, None] - z[None, :])[same].min()
+    assert closest >= 2 * math.hypot(60.0, 60.0) - 1e-6  # 169.7 m: greedy, not a perfect tiling
+    alt = shared.release_altitudes_m()
+    np.testing.assert_allclose(alt, shared.units.alt_m + 15.0 * layer)
+    assert alt.max() - alt.min() == pytest.approx(11 * 15.0)
+    assert shared.to_dict()["units"]["layers"] == 12 and each.to_dict()["units"]["layers"] == "each"
+    assert _loads(grid + 'layers = "each"\n', tmp_path).units.layers is None
+    for bad in ("0", "2.5", "'some'"):
+        with pytest.raises(ScenarioError, match=r"units\.layers.*\"each\" or an integer ≥ 1"):
+            _loads(grid + f"layers = {bad}\n", tmp_path)
