@@ -144,12 +144,22 @@ class Controller:
         its last reference point (its last position if it never sent one), until ``peer_hold_s``;
         never a landed one."""
         ctl = self.cfg.controller
+        fresh, held = ctl.peer_age_limit_s, ctl.peer_hold_s
+        refs, positions = self.peer_refs, self.peers
         out: dict[int, Fix] = {}
-        for j in sorted(set(self.peers) | set(self.peer_refs)):
-            fixes = (self.peer_refs.get(j), self.peers.get(j))
-            chosen = next((f for limit in (ctl.peer_age_limit_s, ctl.peer_hold_s) for f in fixes
-                           if f is not None and now_s - f.t_rx_s <= limit), None)
-            if chosen is not None and chosen.alt_m > LANDED_ALT_M:
+        for j in sorted(refs.keys() | positions.keys()):  # plain loops: N peers per tick
+            ref, pos = refs.get(j), positions.get(j)
+            if ref is not None and now_s - ref.t_rx_s <= fresh:
+                chosen = ref
+            elif pos is not None and now_s - pos.t_rx_s <= fresh:
+                chosen = pos
+            elif ref is not None and now_s - ref.t_rx_s <= held:
+                chosen = ref
+            elif pos is not None and now_s - pos.t_rx_s <= held:
+                chosen = pos
+            else:
+                continue
+            if chosen.alt_m > LANDED_ALT_M:
                 out[j] = chosen
         return out
 
@@ -157,7 +167,7 @@ class Controller:
         """Peers heard (anything: position, reference, stage; landed or not) within
         ``peer_age_limit_s``: the network, where :meth:`visible` is the formation."""
         limit = self.cfg.controller.peer_age_limit_s
-        return sum(int(now_s - t <= limit) for t in self.heard_at.values())
+        return sum(1 for t in self.heard_at.values() if now_s - t <= limit)
 
     def network_lost(self, now_s: float) -> bool:
         """No peer heard for ``peer_age_limit_s`` by a unit that had heard one (docs/theory.md
@@ -257,11 +267,12 @@ class Controller:
         z[i], alt[i] = self.z_ref, self.own.alt_m
         assignment, stage = self.cfg.assignment, self.form.stage
         mine, stages = assignment[i], stage.tolist()
+        cohesive, formation = int(Stage.COHESIVE), int(Stage.FORMATION)  # plain ints in the loop
         for j, st in self.peer_stage.items():  # what the others said of their stage
-            if stages[j] == Stage.COHESIVE:
+            if stages[j] == cohesive:
                 stage[j] = stages[j] = st
-            if st >= Stage.FORMATION and assignment[j] == mine and stages[i] == Stage.COHESIVE:
-                stage[i] = stages[i] = Stage.FORMATION
+            if st >= formation and assignment[j] == mine and stages[i] == cohesive:
+                stage[i] = stages[i] = formation
                 self.form.switched_by[i] = SwitchRule.HEARD
         return z, alt, known, heard
 
