@@ -61,6 +61,8 @@ _MAVLINK_KEYS = ("signing_key",)
 
 #: a controller faster than the SITL autopilot's 50 Hz control loop sends setpoints nobody reads
 MAX_RATE_HZ = 50.0
+#: controller.freeze_alt_m when left out: the default file's
+FREEZE_ALT_M = 15.0
 #: units.layer_m when left out, per metre of d_0: 1.5 d_0 covers d_0 plus the 5 m by which the
 #: default run's gliders strayed from one descent profile (docs/theory.md §17)
 LAYER_PER_D0 = 1.5
@@ -166,6 +168,18 @@ def _units(t: Table, d_0_m: float) -> UnitsSpec:
     )
 
 
+def _freeze_alt_m(t: Table) -> float | None:
+    """Metres (the default file's 15 when left out, as every other key), or "none" (None: no
+    freeze stage, §4.4.2)."""
+    if t.raw("freeze_alt_m", FREEZE_ALT_M) == "none":
+        return None
+    try:
+        return t.number("freeze_alt_m", FREEZE_ALT_M, gt=0)
+    except ScenarioError:
+        raise t.error("freeze_alt_m", f'expected a number of metres > 0 or "none", got '
+                      f"{show(t.raw('freeze_alt_m'))}") from None
+
+
 def _layers(t: Table) -> int | None:
     """"each" (the default, None: every unit its own layer), or how many layers the units share."""
     if t.raw("layers", "each") == "each":
@@ -192,7 +206,7 @@ def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
         peer_hold_s=t.number("peer_hold_s", 15.0, gt=0),
         own_stale_s=t.number("own_stale_s", 1.0, gt=0),
         failsafe_s=t.number("failsafe_s", 5.0, gt=0),
-        freeze_alt_m=t.number("freeze_alt_m", None, gt=0),
+        freeze_alt_m=_freeze_alt_m(t),
         switch_quorum=t.number("switch_quorum", 0.75, gt=0, le=1),
         switch_by_s=_switch_by_s(t),
         **_guard(t, units, output),

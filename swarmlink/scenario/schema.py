@@ -414,7 +414,8 @@ def cross_check(s: Scenario) -> None:
     if ctl.freeze_alt_m is not None and not ctl.freeze_alt_m < s.units.alt_m:
         raise ScenarioError(
             f"{src}: controller.freeze_alt_m: expected below the release altitude "
-            f"units.alt_m ({s.units.alt_m:g}), got {ctl.freeze_alt_m:g}"
+            f"units.alt_m ({s.units.alt_m:g}), got {ctl.freeze_alt_m:g} (15 when left out; "
+            '"none" for no freeze stage)'
         )
     seen: dict[str, int] = {}
     for i, area in enumerate(s.areas):

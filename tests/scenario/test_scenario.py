@@ -162,9 +162,13 @@ BAD = [
                  id="switch-by-str"),
     pytest.param(BASE + "[controller]\nswitch_by_s = 0\n", "controller.switch_by_s",
                  'expected "auto" or a number of seconds > 0', id="switch-by-zero"),
-    # freezing above the release altitude
+    # freezing above the release altitude, given or by default
     pytest.param(BASE + "[controller]\nfreeze_alt_m = 400\n", "controller.freeze_alt_m",
                  "below the release altitude units.alt_m (260)", id="freeze-above-release"),
+    pytest.param(BASE + "[units]\nalt_m = 10\n", "controller.freeze_alt_m",
+                 'got 15 (15 when left out; "none" for no freeze stage)', id="freeze-by-default"),
+    pytest.param(BASE + '[controller]\nfreeze_alt_m = "off"\n', "controller.freeze_alt_m",
+                 'expected a number of metres > 0 or "none", got \'off\'', id="freeze-str"),
     # a GeoJSON file that does not exist
     pytest.param(ORIGIN + '[[areas]]\nunits = 3\ngeojson = "nowhere.geojson"\n',
                  "areas[0].geojson", "file not found: ", id="geojson-missing"),
@@ -290,10 +294,7 @@ def test_omitted_tables_take_the_default_files_values(tmp_path):
         assert bare[key] == full[key], key
     for table in ("units", "radio", "outputs"):
         assert bare[table] == full[table], table
-    # freeze_alt_m is optional: absent means no freeze stage; the default file sets 30 m
-    assert bare["controller"].pop("freeze_alt_m") is None
-    assert full["controller"].pop("freeze_alt_m") == 15.0
-    assert bare["controller"] == full["controller"]
+    assert bare["controller"] == full["controller"]  # the freeze too: 15 m, as in the file
     assert bare["areas"][0]["name"] == "area0" and bare["areas"][0]["weights"] == "auto"
 
 
