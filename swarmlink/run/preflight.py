@@ -32,6 +32,9 @@ MAX_UNITS = min(MAX_RADIO_NODE_ID, 254)
 #: beyond this the local tangent plane bends away from the ground by d²/2R ≥ 200 m: the scenario's
 #: metres no longer mean the ground's, so an area this far out is almost surely a wrong origin
 FAR_FROM_ORIGIN_M = 50_000.0
+#: one layer per unit spanning more than this × the lowest release: the top unit's descent is
+#: over three times the lowest's (100 units 15 m apart from 400 m: a flight of over 2000 s)
+LAYER_SPAN_PER_ALT = 2.0
 
 
 @dataclass(frozen=True)
@@ -107,6 +110,14 @@ def _warnings(scn: Scenario, areas: list[Area]) -> list[str]:
                 f"{u.airspeed_m_s:g} m/s glides about {reach:.0f} m in still air, but unit "
                 f"{worst + 1} is released {gaps[worst]:.0f} m from its area: units will land short"
             )
+    span = float(np.ptp(scn.release_altitudes_m()))
+    if u.layers is None and span > LAYER_SPAN_PER_ALT * u.alt_m:
+        out.append(
+            f"{src}: units.layers = \"each\": {scn.n_units} units in layers {u.layer_m:g} m "
+            f"apart span {span:.0f} m above units.alt_m = {u.alt_m:g}: the highest descends "
+            f"{1 + span / u.alt_m:.1f}× as far as the lowest; units.layers = L shares L layers "
+            "(docs/theory.md §17)"
+        )
     bound = release_altitude_bound_m(scn)
     if math.isfinite(bound) and u.alt_m < bound:
         out.append(

@@ -113,6 +113,15 @@ def test_an_area_far_from_the_origin_is_a_warning(tmp_path, capsys):
     assert km is not None and int(km.group(1)) > 5000  # its outline, on the origin's tangent plane
 
 
+def test_a_hundred_layers_are_a_warning_that_names_the_shared_layers(tmp_path, capsys):
+    """docs/theory.md §17: 100 units one layer each, 15 m apart from 260 m, span 1485 m."""
+    hundred = _edit(DEFAULT, "units", "100")
+    (w,) = _warnings(hundred, tmp_path, capsys)
+    assert 'units.layers = "each": 100 units in layers 15 m apart span 1485 m' in w
+    assert "6.7× as far as the lowest" in w and "units.layers = L" in w
+    assert _warnings(_in_units(hundred, "layers", "12"), tmp_path, capsys) == []
+
+
 def test_the_default_passes_without_warnings():
     pre = preflight(scenario.default())
     assert pre.warnings == [] and len(pre.guarded) == 1
