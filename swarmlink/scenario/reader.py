@@ -19,6 +19,7 @@ from swarmlink.laws.mac import MACS
 from swarmlink.scenario.schema import (
     DEFAULT_SOURCE,
     DEFAULT_START_UTC,
+    FREEZE_ALT_M,
     REF_SPEED_FRACTION,
     REQUIRED_WEIGHTS,
     WEIGHT_KEYS,
@@ -61,8 +62,6 @@ _MAVLINK_KEYS = ("signing_key",)
 
 #: a controller faster than the SITL autopilot's 50 Hz control loop sends setpoints nobody reads
 MAX_RATE_HZ = 50.0
-#: controller.freeze_alt_m when left out: the default file's
-FREEZE_ALT_M = 15.0
 #: units.layer_m when left out, per metre of d_0: 1.5 d_0 covers d_0 plus the 5 m by which the
 #: default run's gliders strayed from one descent profile (docs/theory.md §17)
 LAYER_PER_D0 = 1.5

@@ -58,6 +58,8 @@ REQUIRED_WEIGHTS = ("k_A1", "k_A2", "k_R2", "k_M")  # k_F defaults to thesis_dam
 #: Reference-point speed limit as a fraction of the glider's airspeed when not given (our choice:
 #: leaves the autopilot 20 % of airspeed to correct cross-track error).
 REF_SPEED_FRACTION = 0.8
+#: controller.freeze_alt_m when left out: the default file's
+FREEZE_ALT_M = 15.0
 #: controller.guard_m = "auto" without a final glide: the vehicle's orbit radius plus this (a
 #: glider holds the orbit round a reference that has stopped to within a few metres)
 GUARD_MARGIN_M = 5.0
@@ -285,15 +287,13 @@ class Scenario:
         lower layer). Units that share a layer rely on horizontal distance alone; released far
         apart, they stay so (docs/theory.md §17, "Separation in the air")."""
         n = self.n_units
-        count = n if self.units.layers is None else min(self.units.layers, n)
+        if self.units.layers is None or self.units.layers >= n:
+            return np.arange(n)  # what the greedy rule gives: every unit finds an empty layer
         z = self.release_positions()
         layer = np.empty(n, dtype=int)
-        nearest = np.full(count, np.inf)  # per layer: distance from unit k to its nearest member
         for k in range(n):
-            if k:
-                d = np.abs(z[:k] - z[k])
-                nearest = np.full(count, np.inf)
-                np.minimum.at(nearest, layer[:k], d)
+            nearest = np.full(self.units.layers, np.inf)  # per layer: its member nearest unit k
+            np.minimum.at(nearest, layer[:k], np.abs(z[:k] - z[k]))
             layer[k] = int(np.argmax(nearest))
         return layer
 
@@ -414,8 +414,8 @@ def cross_check(s: Scenario) -> None:
     if ctl.freeze_alt_m is not None and not ctl.freeze_alt_m < s.units.alt_m:
         raise ScenarioError(
             f"{src}: controller.freeze_alt_m: expected below the release altitude "
-            f"units.alt_m ({s.units.alt_m:g}), got {ctl.freeze_alt_m:g} (15 when left out; "
-            '"none" for no freeze stage)'
+            f"units.alt_m ({s.units.alt_m:g}), got {ctl.freeze_alt_m:g} ({FREEZE_ALT_M:g} when "
+            'left out; "none" for no freeze stage)'
         )
     seen: dict[str, int] = {}
     for i, area in enumerate(s.areas):
