@@ -125,28 +125,42 @@ class LocalFrame:
         target = np.broadcast_arrays(
             np.asarray(east_m, float), np.asarray(north_m, float), np.asarray(up_m, float)
         )
-        if target[0].ndim == 0:  # one point: the same steps in floats (numpy costs per call)
-            te, tn, tu = (float(v) for v in target)
-            local = self.point_to_local
-        else:
-            te, tn, tu = target
-            local = self.to_local
+        if target[0].ndim == 0:
+            one = self.point_to_geodetic(*(float(v) for v in target))
+            return np.array(one[0]), np.array(one[1]), np.array(one[2])
+        te, tn, tu = target
         je, jn, ju = self._m_per_unit
         lon, lat, alt = self.lon0_deg + te / je, self.lat0_deg + tn / jn, self.alt0_m + tu / ju
         for _ in range(NEWTON_STEPS):
-            e, n, u = local(lat, lon, alt)
+            e, n, u = self.to_local(lat, lon, alt)
             lon, lat, alt = lon + (te - e) / je, lat + (tn - n) / jn, alt + (tu - u) / ju
-        e, n, u = local(lat, lon, alt)
+        e, n, u = self.to_local(lat, lon, alt)
         off = np.maximum(np.maximum(abs(te - e), abs(tn - n)), abs(tu - u)) > NEWTON_TOL_M
         off |= (abs(lat) > 90.0) | (abs(lon) > 180.0)  # across a pole or the antimeridian
-        lat, lon, alt = (np.array(v, float) for v in (lat, lon, alt))
         if np.any(off):
-            ae, an, au = target
             exact = pymap3d.enu2geodetic(
-                ae[off], an[off], au[off], self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
+                te[off], tn[off], tu[off], self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
             )
             for v, x in zip((lat, lon, alt), exact, strict=True):
                 v[off] = x
+        return lat, lon, alt
+
+    def point_to_geodetic(self, east_m: float, north_m: float, up_m: float) -> tuple:
+        """:meth:`to_geodetic` of one point, floats in and out: the same Newton steps on
+        :meth:`point_to_local`, with no numpy call (an agent converts its reference every tick)."""
+        je, jn, ju = self._m_per_unit
+        lon, lat = self.lon0_deg + east_m / je, self.lat0_deg + north_m / jn
+        alt = self.alt0_m + up_m / ju
+        for _ in range(NEWTON_STEPS):
+            e, n, u = self.point_to_local(lat, lon, alt)
+            lon, lat, alt = lon + (east_m - e) / je, lat + (north_m - n) / jn, alt + (up_m - u) / ju
+        e, n, u = self.point_to_local(lat, lon, alt)
+        off = not max(abs(east_m - e), abs(north_m - n), abs(up_m - u)) <= NEWTON_TOL_M
+        if off or abs(lat) > 90.0 or abs(lon) > 180.0:  # far, near a pole, across the antimeridian
+            exact = pymap3d.enu2geodetic(
+                east_m, north_m, up_m, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=WGS84
+            )
+            return float(exact[0]), float(exact[1]), float(exact[2])
         return lat, lon, alt
 
     def to_complex(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> np.ndarray:

@@ -84,3 +84,22 @@ def test_one_point_gives_what_the_array_gives() -> None:
     rows = zip(lat.tolist(), lon.tolist(), alt.tolist(), strict=True)
     point = np.array([f.to_local(a, b, c) for a, b, c in rows])
     assert np.max(np.abs(point - np.c_[le, ln, lu])) < 1e-8
+
+
+def test_point_to_geodetic_inverts_point_to_local_in_floats() -> None:
+    """The agent's per-tick conversion: floats out, within NEWTON_TOL_M of the point when turned
+    back, and pymap3d's answer; far or across the antimeridian it hands the point to pymap3d."""
+    import pymap3d
+
+    f = LocalFrame(47.3977, 8.5456, 488.0)
+    rng = np.random.default_rng(3)
+    for e, n, u in rng.uniform(-5e3, 5e3, (100, 3)).tolist():
+        one = f.point_to_geodetic(e, n, u)
+        assert all(type(v) is float for v in one)
+        assert np.max(np.abs(np.subtract(f.point_to_local(*one), (e, n, u)))) <= 1e-6
+        want = pymap3d.enu2geodetic(e, n, u, f.lat0_deg, f.lon0_deg, f.alt0_m)
+        assert np.allclose(one[:2], want[:2], rtol=0, atol=1e-11)
+    edge = LocalFrame(0.0, 179.99)
+    lat, lon, _ = edge.point_to_geodetic(5000.0, 0.0, 0.0)
+    want = pymap3d.enu2geodetic(5000.0, 0.0, 0.0, 0.0, 179.99, 0.0)
+    assert -180.0 <= lon <= 180.0 and abs(lon - want[1]) < 1e-9 and abs(lat - want[0]) < 1e-9

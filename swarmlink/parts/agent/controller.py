@@ -328,8 +328,8 @@ class Controller:
         """(lat, lon) of a local point; the last one is kept, as the setpoint and the reference
         told the peers are the same point each tick."""
         if self._geodetic_last is None or self._geodetic_last[0] != z:
-            lat, lon, _ = self.cfg.frame.to_geodetic(z.real, z.imag, 0.0)
-            self._geodetic_last = (z, float(lat), float(lon))
+            lat, lon, _ = self.cfg.frame.point_to_geodetic(z.real, z.imag, 0.0)
+            self._geodetic_last = (z, lat, lon)
         return self._geodetic_last[1], self._geodetic_last[2]
 
 
