@@ -1,8 +1,9 @@
 """The scenario gallery (``scenarios/``) flown in fast mode, seed 1, against what the README promises.
 
-The 100-unit swarm is left to ``scripts/gallery.py``: in fast mode it takes longer than the whole
-test budget (README, "Scenario gallery"). The 34-unit ``thesis_34`` (6 min, more than the five others
-together) is checked by ``scripts/thesis34.py``, with its figures in the README.
+The 100-unit swarm (24–36 min a seed here) is left to ``scripts/gallery.py``: in fast mode it takes
+longer than the whole test budget (README, "Scenario gallery"). The 34-unit ``thesis_34`` (12 min,
+more than the five others together) is checked by ``scripts/thesis34.py`` and the gallery script,
+with its figures in the README.
 """
 
 from __future__ import annotations
