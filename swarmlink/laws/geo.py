@@ -145,7 +145,9 @@ class LocalFrame:
                 v[off] = x
         return lat, lon, alt
 
-    def point_to_geodetic(self, east_m: float, north_m: float, up_m: float) -> tuple:
+    def point_to_geodetic(
+        self, east_m: float, north_m: float, up_m: float
+    ) -> tuple[float, float, float]:
         """:meth:`to_geodetic` of one point, floats in and out: the same Newton steps on
         :meth:`point_to_local`, with no numpy call (an agent converts its reference every tick)."""
         je, jn, ju = self._m_per_unit
