@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -167,27 +168,30 @@ def _units(t: Table, d_0_m: float) -> UnitsSpec:
     )
 
 
+def _word_or(t: Table, key: str, word: str, left_out: Any, read: Callable[[], Any],
+             expected: str) -> Any:
+    """None where ``key`` says ``word`` (``left_out``: what a missing key says), else what
+    ``read`` makes of it; a value that is neither names both."""
+    if t.raw(key, left_out) == word:
+        return None
+    try:
+        return read()
+    except ScenarioError:
+        raise t.error(key, f"expected {expected}, got {show(t.raw(key))}") from None
+
+
 def _freeze_alt_m(t: Table) -> float | None:
     """Metres (the default file's 15 when left out, as every other key), or "none" (None: no
     freeze stage, §4.4.2)."""
-    if t.raw("freeze_alt_m", FREEZE_ALT_M) == "none":
-        return None
-    try:
-        return t.number("freeze_alt_m", FREEZE_ALT_M, gt=0)
-    except ScenarioError:
-        raise t.error("freeze_alt_m", f'expected a number of metres > 0 or "none", got '
-                      f"{show(t.raw('freeze_alt_m'))}") from None
+    return _word_or(t, "freeze_alt_m", "none", FREEZE_ALT_M,
+                    lambda: t.number("freeze_alt_m", FREEZE_ALT_M, gt=0),
+                    'a number of metres > 0 or "none"')
 
 
 def _layers(t: Table) -> int | None:
     """"each" (the default, None: every unit its own layer), or how many layers the units share."""
-    if t.raw("layers", "each") == "each":
-        return None
-    try:
-        return t.integer("layers", ge=1)
-    except ScenarioError:
-        raise t.error("layers", f'expected "each" or an integer ≥ 1, got '
-                      f"{show(t.raw('layers'))}") from None
+    return _word_or(t, "layers", "each", "each", lambda: t.integer("layers", ge=1),
+                    '"each" or an integer ≥ 1')
 
 
 def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
@@ -215,26 +219,20 @@ def _controller(t: Table, units: UnitsSpec) -> ControllerSpec:
 def _guard(t: Table, units: UnitsSpec, output: Output) -> dict[str, Any]:
     """"auto" (the default): schema.auto_guard_m of the vehicle's parameters, estimated from
     [units] and read from the vehicle by its agent; or metres, fixed."""
-    if t.raw("guard_m", "auto") == "auto":
+    fixed = _word_or(t, "guard_m", "auto", "auto", lambda: t.number("guard_m", ge=0),
+                     '"auto" or a number of metres ≥ 0')
+    if fixed is None:
         guard = auto_guard_m(units.orbit_radius_m, units.final_glide, output)
         return {"guard_m": guard, "guard_from_vehicle": True}
-    try:
-        return {"guard_m": t.number("guard_m", ge=0), "guard_from_vehicle": False}
-    except ScenarioError:
-        raise t.error("guard_m", f'expected "auto" or a number of metres ≥ 0, got '
-                      f"{show(t.raw('guard_m'))}") from None
+    return {"guard_m": fixed, "guard_from_vehicle": False}
 
 
 def _switch_by_s(t: Table) -> float | None:
     """"auto" (None: derived from the release, scenario.descent.switch_by_s), or seconds; inf
     turns the fallback switch off."""
-    if t.raw("switch_by_s", "auto") == "auto":
-        return None
-    try:
-        return t.number("switch_by_s", gt=0, allow_inf=True)
-    except ScenarioError:
-        raise t.error("switch_by_s", f'expected "auto" or a number of seconds > 0 (inf for no '
-                      f"fallback), got {show(t.raw('switch_by_s'))}") from None
+    return _word_or(t, "switch_by_s", "auto", "auto",
+                    lambda: t.number("switch_by_s", gt=0, allow_inf=True),
+                    '"auto" or a number of seconds > 0 (inf for no fallback)')
 
 
 def _radio(t: Table) -> RadioSpec:
