@@ -28,7 +28,8 @@ MAX_DRAIN = 200  # frames read from the bus in a row before the endpoints get th
 
 class Endpoint(Protocol):
     """A bus participant. One with a ``node_id`` attribute (a radio) declares that it acts only on
-    frames addressed to it or to every node (:func:`swarmlink.adapters.can.addressee`); one without (the
+    frames addressed to it or to every node (:func:`swarmlink.adapters.can.addressee`), and with a
+    ``receives`` attribute only on frames of those DBC names; one without a ``node_id`` (the
     medium) sees every frame."""
 
     bad_frame_count: int  # frames it could not use
@@ -43,7 +44,9 @@ class Router:
 
     A frame addressed to one node goes to that node and to the endpoints without a node ID only:
     the mesh's RSSI and ACK frames are each for one radio, so a packet among N radios costs O(N)
-    deliveries instead of O(N²) (the others would decode it and drop it).
+    deliveries instead of O(N²) (the others would decode it and drop it). A broadcast frame skips
+    the radios that do not receive its name: every radio's RADIO_TX, STATUS and position is for
+    the medium alone, and N radios decoding each to drop it were O(N²) too.
     """
 
     def __init__(self, endpoints: Sequence[Endpoint], tap: Callable[[can.Message], None] | None = None):
@@ -51,25 +54,28 @@ class Router:
         self.tap = tap  # sees every frame the endpoints send (in-memory stepping: tests, plots)
         self.error_count = 0
         self._everyone = list(range(len(self.endpoints)))
-        self._listen_all: list[int] = []
-        by_node: dict[int, list[int]] = {}
+        self._node_of: dict[int, int] = {}  # endpoint -> its node id (the others listen to all)
         for k, ep in enumerate(self.endpoints):
             nid = getattr(ep, "node_id", None)
-            if nid is None:
-                self._listen_all.append(k)
-            else:
-                by_node.setdefault(int(nid), []).append(k)
-        # who gets a frame for each node: that node's endpoints and the listen-all ones, in order
-        self._for_node = {nid: sorted(self._listen_all + ks) for nid, ks in by_node.items()}
+            if nid is not None:
+                self._node_of[k] = int(nid)
+        self._targets_of: dict[tuple[int, str], list[int]] = {}  # (addressee, name) -> endpoints
 
     def _targets(self, msg: can.Message) -> list[int]:
         try:
-            to = addressee(decode(msg))
+            frame = decode(msg)
         except ProtocolError:
             return self._everyone  # each endpoint counts the bad frame itself
-        if to == BROADCAST:
-            return self._everyone
-        return self._for_node.get(to, self._listen_all)
+        key = (addressee(frame), frame.name)
+        targets = self._targets_of.get(key)
+        if targets is None:  # who gets it, in the endpoints' order: listen-all ones, its radios
+            to, name = key
+            targets = self._targets_of[key] = [
+                k for k, ep in enumerate(self.endpoints)
+                if k not in self._node_of
+                or (to in (BROADCAST, self._node_of[k]) and name in getattr(ep, "receives", (name,)))
+            ]  # fmt: skip
+        return targets
 
     def tick(self, now_s: float) -> list[can.Message]:
         out: list[can.Message] = []

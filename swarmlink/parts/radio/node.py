@@ -129,6 +129,9 @@ class Step:
 class RadioNode:
     """The firmware of one MicaZ; drive it with :meth:`on_frame` and :meth:`tick`."""
 
+    #: the frames it acts on; any other (a peer's RADIO_TX, STATUS, a position) it drops unread
+    receives = frozenset({"RADIO_CONFIG", "RADIO_RSSI", "RADIO_ACK", "RADIO_LINK"})
+
     def __init__(self, config: NodeConfig) -> None:
         self.config = config
         self.meter = cc2420.EnergyMeter(supply_v=config.supply_v)

@@ -159,6 +159,24 @@ def test_router_hands_a_radio_only_frames_for_it_or_for_all() -> None:
     assert four.seen == ["RADIO_ACK", "RADIO_TX", "bad"]
 
 
+def test_router_skips_radios_that_do_not_receive_a_broadcast_frames_name() -> None:
+    """A radio that declares ``receives`` gets a broadcast only of those names: the other radios'
+    beacons and status are for the medium, and with N radios each would be decoded N times."""
+    medium, spy = _Spy(None), _Spy(3)
+    spy.receives = frozenset({"RADIO_CONFIG"})
+    router = Router([medium, spy])
+    router.receive(encode("RADIO_TX", 9, seq=2, pa_level=31, law="fixed", dest=0, tx_dbm=0.0,
+                          psdu_bytes=34), 0.0)
+    router.receive(encode("RADIO_STATUS", 9, energy_mJ=1.0, tx_count=1, rx_count=1), 0.0)
+    router.receive(encode("RADIO_CONFIG", TOOL_NODE_ID, target=0, law="fixed", role="peer",
+                          server=1, pa_level=31, r_t_dbm=-60.0, period_ms=100), 0.0)
+    router.receive(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"x"), 0.0)
+    assert medium.seen == ["RADIO_TX", "RADIO_STATUS", "RADIO_CONFIG", "bad"]
+    assert spy.seen == ["RADIO_CONFIG", "bad"]  # garbage still reaches it, to be counted
+    assert RadioNode.receives >= {"RADIO_CONFIG", "RADIO_RSSI", "RADIO_ACK", "RADIO_LINK"}
+    assert "RADIO_TX" not in RadioNode.receives and "RADIO_POSITION" not in RadioNode.receives
+
+
 def test_a_noisy_medium_draws_each_report_afresh() -> None:
     """With measurement noise, two packets on one link at one instant (a node sending twice in a
     tick) must not share one draw: the per-instant cache is for a noiseless medium."""
