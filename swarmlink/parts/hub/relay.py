@@ -115,20 +115,15 @@ class SwarmHub:
                 if pos.in_range:
                     self.lat_lon[src] = (pos.lat_deg, pos.lon_deg)
                     self._up_cache = None
-        up = self.link_up(now_s)[src]
-        out = []
-        for dst in range(self.cfg.n_units):
-            if dst == src:
-                continue
-            ok = bool(up[dst]) and (
-                self.cfg.packet_loss == 0 or self.rng.random() >= self.cfg.packet_loss
-            )
-            if ok:
-                self.delivered[src, dst] += 1
-                out.append((dst, data))
-            else:
-                self.dropped[src, dst] += 1
-        return out
+        ok = self.link_up(now_s)[src].copy()  # its diagonal is False: never back to src
+        if self.cfg.packet_loss > 0:  # one draw per link up, in destination order
+            up = np.flatnonzero(ok)
+            ok[up] = self.rng.random(up.size) >= self.cfg.packet_loss
+        miss = ~ok
+        miss[src] = False
+        self.delivered[src] += ok
+        self.dropped[src] += miss
+        return [(dst, data) for dst in np.flatnonzero(ok).tolist()]
 
     def counters(self, unknown_datagrams: int = 0, foreign_datagrams: int = 0) -> HubCounters:
         return HubCounters(self.delivered.copy(), self.dropped.copy(), unknown_datagrams,
