@@ -176,13 +176,16 @@ class MemoryHub:
 
     def __init__(self, tap: Tap | None = None) -> None:
         self._queues: dict[Address, collections.deque[tuple[bytes, Address]]] = {}
-        self._cond = threading.Condition()
+        # a plain lock taken in C for each datagram; the condition only when someone waits
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+        self._waiting = 0
         self.tap = tap
         self.undeliverable = 0
         self._last = (b"", Datagram())  # the last bytes sent and their Datagram (sent on to many)
 
     def transport(self, address: Address) -> MemoryTransport:
-        with self._cond:
+        with self._lock:
             if address in self._queues:
                 raise ParameterError(f"address {address!r} is already taken on this hub")
             self._queues[address] = collections.deque()
@@ -196,33 +199,41 @@ class MemoryHub:
             data = wrapped
         if self.tap is not None:
             self.tap(data, src, dst)
-        with self._cond:
+        with self._lock:
             queue = self._queues.get(dst)
             if queue is None:
                 self.undeliverable += 1
                 return
             queue.append((data, src))
-            self._cond.notify_all()
+            if self._waiting:
+                self._cond.notify_all()
+
+    def _wait_for(self, queue: collections.deque, timeout_s: float | None) -> None:
+        """Wait, holding the lock, until ``queue`` has something or ``timeout_s`` passed."""
+        self._waiting += 1
+        try:
+            self._cond.wait_for(lambda: bool(queue), timeout=timeout_s)
+        finally:
+            self._waiting -= 1
 
     def _wait(self, address: Address, timeout_s: float) -> None:
-        with self._cond:
-            queue = self._queues[address]
-            self._cond.wait_for(lambda: bool(queue), timeout=max(0.0, timeout_s))
+        with self._lock:
+            self._wait_for(self._queues[address], max(0.0, timeout_s))
 
     def _take(self, address: Address, timeout_s: float | None) -> tuple[bytes, Address] | None:
-        with self._cond:
+        with self._lock:
             queue = self._queues[address]
             if not queue and timeout_s != 0.0:
-                self._cond.wait_for(lambda: bool(queue), timeout=timeout_s)
+                self._wait_for(queue, timeout_s)
             return queue.popleft() if queue else None
 
     def _take_many(self, address: Address, limit: int) -> list[tuple[bytes, Address]]:
-        with self._cond:
+        with self._lock:
             queue = self._queues[address]
             return [queue.popleft() for _ in range(min(limit, len(queue)))]
 
     def _release(self, address: Address) -> None:
-        with self._cond:
+        with self._lock:
             self._queues.pop(address, None)
 
 
