@@ -130,29 +130,15 @@ class AgentEndpoint:
             if not 0 <= unit < self.n_units:
                 self.rejected_peer_msgs += 1
                 continue
-            event = self._peer_event(unit, msg)
+            memo = getattr(msg, _PEER_EVENT, None)
+            if memo is None:  # in fast mode one parsed message reaches every peer: read it once
+                memo = _peer_event(unit, msg)
+                setattr(msg, _PEER_EVENT, memo)
+            event, unusable = memo
+            self.rejected_peer_msgs += unusable
             if event is not None:
                 events.append(event)
         return events
-
-    def _peer_event(self, unit: int, msg: mavlink.MAVLink_message) -> SwarmEvent | None:
-        """What a peer's message says; None for what we do not use, or cannot (counted)."""
-        kind, ours = msg.get_type(), msg.get_srcComponent() == COMP_AGENT
-        event: SwarmEvent | None = None
-        if kind == "GLOBAL_POSITION_INT":
-            pos = GlobalPosition.from_mavlink(msg)
-            event = PeerPosition(unit, pos) if pos.in_range else None
-        elif kind == "POSITION_TARGET_GLOBAL_INT" and ours:
-            target = PositionTarget.from_mavlink(msg)
-            event = PeerReference(unit, target) if target.in_range and target.finite else None
-        elif kind == "HEARTBEAT" and ours:
-            if msg.custom_mode in _STAGES:
-                return PeerStage(unit, Stage(msg.custom_mode))
-            return None  # a stage we do not know: not an error of the peer's datagram
-        else:
-            return None
-        self.rejected_peer_msgs += event is None
-        return event
 
     # --- out --------------------------------------------------------------------------------------
     def to_swarm(self, now_s: float, stage: int) -> list[bytes]:
@@ -210,3 +196,24 @@ class AgentEndpoint:
             )
         )  # fmt: skip
 
+
+_PEER_EVENT = "_swarmlink_peer_event"  # what a parsed peer message said, kept on the message
+
+
+def _peer_event(unit: int, msg: mavlink.MAVLink_message) -> tuple[SwarmEvent | None, bool]:
+    """What a peer's message says (None for what we do not use), and whether it was a position
+    or reference we cannot use (counted)."""
+    kind, ours = msg.get_type(), msg.get_srcComponent() == COMP_AGENT
+    event: SwarmEvent | None = None
+    if kind == "GLOBAL_POSITION_INT":
+        pos = GlobalPosition.from_mavlink(msg)
+        event = PeerPosition(unit, pos) if pos.in_range else None
+    elif kind == "POSITION_TARGET_GLOBAL_INT" and ours:
+        target = PositionTarget.from_mavlink(msg)
+        event = PeerReference(unit, target) if target.in_range and target.finite else None
+    elif kind == "HEARTBEAT" and ours:
+        stage = msg.custom_mode  # one we do not know is no error of the peer's datagram
+        return (PeerStage(unit, Stage(stage)) if stage in _STAGES else None), False
+    else:
+        return None, False
+    return event, event is None
