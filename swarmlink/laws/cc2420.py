@@ -90,6 +90,13 @@ def rssi_dbm_from_register(rssi_val: npt.ArrayLike) -> np.ndarray:
     return np.asarray(rssi_val, dtype=float) + RSSI_OFFSET_DB
 
 
+def register_dbm(rssi_dbm: float) -> float:
+    """:func:`rssi_dbm_from_register` of :func:`rssi_register` for one reading, in floats: a
+    node reads one register per packet, where numpy's call overhead is most of the cost. Python's
+    ``round`` rounds half to even, as ``np.rint`` does."""
+    return min(max(round(rssi_dbm - RSSI_OFFSET_DB), RSSI_VAL_MIN), RSSI_VAL_MAX) + RSSI_OFFSET_DB
+
+
 def lqi_from_sinr_db(sinr_db: npt.ArrayLike) -> np.ndarray:
     """The CORR byte the CC2420 appends (MicaZ's LQI), from link SINR in dB.
 

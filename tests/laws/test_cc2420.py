@@ -44,6 +44,16 @@ def test_rssi_register_semantics() -> None:
     assert not cc2420.cca_clear(-70.0) and cc2420.cca_clear(-80.0)  # CCA_THR −32 → −77 dBm
 
 
+
+def test_register_dbm_is_the_register_round_trip_for_one_reading() -> None:
+    """The float path a node takes per packet gives what the array laws give, at the half-dB ties
+    (both round half to even) and beyond the 8-bit register's ends."""
+    readings = np.r_[np.arange(-200.0, 120.0, 0.25), -1e9, 1e9]
+    want = cc2420.rssi_dbm_from_register(cc2420.rssi_register(readings))
+    got = [cc2420.register_dbm(float(p)) for p in readings]
+    assert got == want.tolist()
+    assert cc2420.register_dbm(-44.5) == -45.0 and cc2420.register_dbm(-43.5) == -43.0  # ties even
+
 def test_lqi_mapping_ends() -> None:
     assert list(cc2420.lqi_from_sinr_db([-5, 0, 10, 20, 40])) == [50, 50, 80, 110, 110]
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import can
@@ -171,21 +171,25 @@ class Air:
             self._ev = self.medium.evaluate(self.positions_m, self.tx_dbm)
         ev, i = self._ev, packet.sender
         self.packets += 1
-        return [
-            self._report(packet, j, ev.delivered[i, j], ev.measured_dbm[i, j], ev.cir_db[i, j], now_s)
-            for j in packet.receivers
-        ]
+        rx = list(packet.receivers)
+        return self._reports(packet, ev.delivered[i, rx], ev.measured_dbm[i, rx], ev.cir_db[i, rx],
+                             now_s)
 
-    def _report(self, packet: _Packet, j: int, delivered: bool, rssi_dbm: float, cir_db: float,
-                now_s: float) -> can.Message:
-        cir = clamp("RADIO_RSSI", "cir_db", cir_db)
-        return encode(
-            "RADIO_RSSI", MEDIUM_NODE_ID, now_s,
-            receiver=self.node_ids[j], transmitter=packet.node_id, seq=packet.seq, kind=packet.kind,
-            delivered="delivered" if delivered else "lost",
-            lqi=int(cc2420.lqi_from_sinr_db(cir)),
-            rssi_dbm=round(clamp("RADIO_RSSI", "rssi_dbm", rssi_dbm), 2), cir_db=round(cir, 2),
-        )  # fmt: skip
+    def _reports(self, packet: _Packet, delivered: Sequence[bool], rssi_dbm: Sequence[float],
+                 cir_db: Sequence[float], now_s: float) -> list[can.Message]:
+        """RADIO_RSSI of ``packet`` at each of its receivers (the sequences in their order); the
+        LQIs in one call per packet, not one per receiver."""
+        cir = [clamp("RADIO_RSSI", "cir_db", c) for c in cir_db]
+        lqi = cc2420.lqi_from_sinr_db(cir).tolist()
+        return [
+            encode(
+                "RADIO_RSSI", MEDIUM_NODE_ID, now_s,
+                receiver=self.node_ids[j], transmitter=packet.node_id, seq=packet.seq,
+                kind=packet.kind, delivered="delivered" if ok else "lost", lqi=q,
+                rssi_dbm=round(clamp("RADIO_RSSI", "rssi_dbm", p), 2), cir_db=round(c, 2),
+            )
+            for j, ok, p, c, q in zip(packet.receivers, delivered, rssi_dbm, cir, lqi, strict=True)
+        ]  # fmt: skip
 
     def tick(self, now_s: float) -> list[can.Message]:
         """Advance the channel's time (fading, motion); csma: the MAC up to ``now_s``, and the
@@ -200,8 +204,9 @@ class Air:
         out = []
         for packet in failed:  # channel access failure: not on air, so nobody heard it
             assert isinstance(packet, _Packet)
-            out.extend(self._report(packet, j, False, self.medium.params.noise_floor_dbm, -300.0,
-                                    now_s) for j in packet.receivers)
+            k = len(packet.receivers)
+            out += self._reports(packet, [False] * k, [self.medium.params.noise_floor_dbm] * k,
+                                 [-300.0] * k, now_s)
         done = [t for t in self._judge if t.end_s < now_s]
         if done:
             self._judge = [t for t in self._judge if t.end_s >= now_s]
@@ -226,8 +231,8 @@ class Air:
             self.positions_m, packet.sender, packet.tx_dbm, [q.node for q in overlap],
             [q.key.tx_dbm for q in overlap],  # type: ignore[attr-defined]
         )
-        return [self._report(packet, j, ev.delivered[j], ev.measured_dbm[j], ev.cir_db[j], now_s)
-                for j in packet.receivers]
+        rx = list(packet.receivers)
+        return self._reports(packet, ev.delivered[rx], ev.measured_dbm[rx], ev.cir_db[rx], now_s)
 
     def _advance(self, now_s: float) -> None:
         if self._last_s is not None and now_s > self._last_s:

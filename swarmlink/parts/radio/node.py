@@ -314,10 +314,6 @@ class RadioNode:
         )
         self._reconfigure(new)
 
-    def _register_dbm(self, rssi_dbm: float) -> float:
-        """What this node's firmware reads: the CC2420 RSSI register, back in dBm."""
-        return float(cc2420.rssi_dbm_from_register(cc2420.rssi_register(rssi_dbm)))
-
     def _on_rssi(self, f: Frame, now_s: float) -> list[can.Message]:
         cfg = self.config
         j, seq = int(f["transmitter"]), int(f["seq"])
@@ -326,7 +322,7 @@ class RadioNode:
             self.drop_count += 1
             return []
         self.rx_count += 1
-        rssi = self._register_dbm(float(f["rssi_dbm"]))
+        rssi = cc2420.register_dbm(float(f["rssi_dbm"]))  # what the firmware reads
         if f["kind"] == "data" and cfg.role == Role.PEER:
             self._heard[j] = (seq, rssi, int(f["lqi"]), now_s)
             if entry is not None and entry[0] == seq and math.isfinite(self._sent_dbm[entry[1]]):
