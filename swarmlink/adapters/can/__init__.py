@@ -112,7 +112,9 @@ class _Codec:
     conversion object, so a frame packs and unpacks in a loop over its signals instead of through
     cantools' general machinery (a seventh of fast mode's time went there). The same checks as
     ``Message.encode(strict=True)``: every signal given, known choices, values within the DBC
-    range (to cantools' tolerance of a millionth of a step); tested byte for byte against it."""
+    range (to cantools' tolerance of a millionth of a step); tested byte for byte against it.
+    Unpacking gives the physical values ``raw × scale + offset`` as cantools' conversions compute
+    them, a choice by its name, and refuses what the DBC does not allow."""
 
     def __init__(self, msg: DbcMessage):
         self.name, self.length = msg.name, msg.length
@@ -128,6 +130,14 @@ class _Codec:
                 None if sig.maximum is None else sig.maximum + tol,
                 {str(v): int(k) for k, v in conv.choices.items()} if conv.choices else None,
             ))  # fmt: skip
+        assert not any(sig.is_float for sig in msg.signals), f"{msg.name}: a float signal"
+        self.fields = [  # what unpacking needs: bit field, scale, offset, choice names, DBC range
+            (sig.name, sig.start, sig.length, sig.is_signed, sig.conversion.scale,
+             sig.conversion.offset,
+             {int(k): str(v) for k, v in sig.choices.items()} if sig.choices else None,
+             sig.minimum, sig.maximum)
+            for sig in msg.signals
+        ]  # fmt: skip
 
     def encode(self, values: Mapping[str, float | str]) -> bytes:
         if values.keys() != self.names:
@@ -149,15 +159,24 @@ class _Codec:
             x |= (int(raw) & ((1 << length) - 1)) << start
         return x.to_bytes(self.length, "little")
 
-    def decode(self, data: bytes) -> dict[str, object]:
-        """Physical values; a choice's name where the raw value has one (cantools' NamedSignalValue)."""
+    def decode(self, data: bytes) -> dict[str, float | int | str]:
+        """Physical values, a choice by its name; ValueError naming the signal for a raw value
+        that is no choice, or a value outside the DBC range."""
         x = int.from_bytes(data, "little")
-        out: dict[str, object] = {}
-        for name, start, length, signed, conv, *_ in self.signals:
+        out: dict[str, float | int | str] = {}
+        for name, start, length, signed, scale, offset, labels, lo, hi in self.fields:
             raw = (x >> start) & ((1 << length) - 1)
             if signed and raw >> (length - 1):
                 raw -= 1 << length
-            out[name] = conv.raw_to_scaled(raw, True)
+            v = raw * scale + offset
+            if labels is not None:
+                if raw not in labels:
+                    raise ValueError(f"{name}={v} is no known choice")
+                out[name] = labels[raw]
+            elif not math.isfinite(v) or (lo is not None and v < lo) or (hi is not None and v > hi):
+                raise ValueError(f"{name}={v} outside [{lo}, {hi}]")
+            else:
+                out[name] = v
         return out
 
 
@@ -209,22 +228,8 @@ def _decode(
         raise ProtocolError(f"{where} ({dbc.name}): source node ID 0 is reserved")
     if dlc != dbc.length or len(data) != dbc.length:
         raise ProtocolError(f"{where} ({dbc.name}) from node {node_id}: DLC {dlc}, expected {dbc.length}")
-    values = _codec(dbc.name).decode(data)
-    out: dict[str, float | int | str] = {}
-    for sig in dbc.signals:
-        v = values[sig.name]
-        if sig.choices:
-            if isinstance(v, int | float):
-                raise ProtocolError(
-                    f"{where} ({dbc.name}) from node {node_id}: {sig.name}={v} is no known choice"
-                )
-            out[sig.name] = str(v)
-            continue
-        assert isinstance(v, int | float)
-        lo, hi = sig.minimum, sig.maximum
-        if not math.isfinite(v) or (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise ProtocolError(
-                f"{where} ({dbc.name}) from node {node_id}: {sig.name}={v} outside [{lo}, {hi}]"
-            )
-        out[sig.name] = v
-    return Frame(dbc.name, node_id, MappingProxyType(out))
+    try:
+        values = _codec(dbc.name).decode(data)
+    except ValueError as err:
+        raise ProtocolError(f"{where} ({dbc.name}) from node {node_id}: {err}") from None
+    return Frame(dbc.name, node_id, MappingProxyType(values))
