@@ -142,10 +142,14 @@ class Controller:
         """Peers to reckon with now: each one's reference point if its agent was heard within
         ``peer_age_limit_s``, else its vehicle's position; a peer silent for longer is held, by
         its last reference point (its last position if it never sent one), until ``peer_hold_s``;
-        never a landed one."""
+        never a landed one. A fix older than ``peer_hold_s`` can never count again, so it is
+        forgotten: a unit that heard the whole swarm once walks only its neighbours each tick."""
         ctl = self.cfg.controller
         fresh, held = ctl.peer_age_limit_s, ctl.peer_hold_s
         refs, positions = self.peer_refs, self.peers
+        for fixes in (refs, positions):
+            for j in [j for j, f in fixes.items() if now_s - f.t_rx_s > held]:
+                del fixes[j]
         out: dict[int, Fix] = {}
         for j in sorted(refs.keys() | positions.keys()):  # plain loops: N peers per tick
             ref, pos = refs.get(j), positions.get(j)

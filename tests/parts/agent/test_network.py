@@ -64,6 +64,7 @@ def test_a_silent_peer_is_held_until_peer_hold_s_then_dropped(position_datagram)
     agent.on_swarm(position_datagram(2, -790, 60), 15.1)
     rec = agent.tick(15.2).record  # 15.2 s silent: dropped
     assert (rec.peers_known, rec.peers_heard) == (1, 1) and 2 not in agent.controller.visible(15.2)
+    assert 2 not in agent.controller.peers  # forgotten: no tick walks it again until it is heard
 
 
 def test_a_held_peer_keeps_its_reference_point_not_its_glider(position_datagram):
