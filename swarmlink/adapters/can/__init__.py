@@ -119,32 +119,31 @@ class _Codec:
     def __init__(self, msg: DbcMessage):
         self.name, self.length = msg.name, msg.length
         self.names = frozenset(s.name for s in msg.signals)
-        self.signals = []
+        self.signals = []  # packing: bit field, conversion, range with tolerance, choice values
+        self.fields = []  # unpacking: bit field, scale, offset, choice names, DBC range
         for sig in msg.signals:
             assert sig.byte_order == "little_endian", f"{msg.name}.{sig.name}: big-endian"
+            assert not sig.is_float, f"{msg.name}.{sig.name}: a float signal"
             conv = sig.conversion
             tol = abs(conv.scale) * 1e-6
             self.signals.append((
-                sig.name, sig.start, sig.length, sig.is_signed, conv,
+                sig.name, sig.start, sig.length, conv,
                 None if sig.minimum is None else sig.minimum - tol,
                 None if sig.maximum is None else sig.maximum + tol,
                 {str(v): int(k) for k, v in conv.choices.items()} if conv.choices else None,
             ))  # fmt: skip
-        assert not any(sig.is_float for sig in msg.signals), f"{msg.name}: a float signal"
-        self.fields = [  # what unpacking needs: bit field, scale, offset, choice names, DBC range
-            (sig.name, sig.start, sig.length, sig.is_signed, sig.conversion.scale,
-             sig.conversion.offset,
-             {int(k): str(v) for k, v in sig.choices.items()} if sig.choices else None,
-             sig.minimum, sig.maximum)
-            for sig in msg.signals
-        ]  # fmt: skip
+            self.fields.append((
+                sig.name, sig.start, sig.length, sig.is_signed, conv.scale, conv.offset,
+                {int(k): str(v) for k, v in conv.choices.items()} if conv.choices else None,
+                sig.minimum, sig.maximum,
+            ))  # fmt: skip
 
     def encode(self, values: Mapping[str, float | str]) -> bytes:
         if values.keys() != self.names:
             missing, extra = sorted(self.names - values.keys()), sorted(values.keys() - self.names)
             raise ValueError(f"signals missing {missing}, unknown {extra}")
         x = 0
-        for name, start, length, _, conv, lo, hi, inverse in self.signals:
+        for name, start, length, conv, lo, hi, inverse in self.signals:
             v = values[name]
             if isinstance(v, str):
                 if inverse is None or v not in inverse:
