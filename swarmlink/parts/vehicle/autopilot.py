@@ -29,6 +29,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from swarmlink.errors import ParameterError
 
@@ -121,9 +122,10 @@ class Gains:
     final_aim_m: float = 3.0  # final glide: closer than this the course stops chasing the point
 
 
-@dataclass(frozen=True)
-class AircraftState:
-    """What the autopilot reads each tick, SI units, NED about the home point."""
+class AircraftState(NamedTuple):
+    """What the autopilot reads each tick, SI units, NED about the home point; a named tuple, as
+    it is built at the inner loops' rate and a frozen dataclass's keyword init costs ten times
+    more."""
 
     north_m: float
     east_m: float
@@ -214,8 +216,7 @@ class Mode(enum.IntEnum):
     LANDED = 4
 
 
-@dataclass(frozen=True)
-class Controls:
+class Controls(NamedTuple):
     aileron: float
     elevator: float
     rudder: float
@@ -468,8 +469,5 @@ class Autopilot:
         # JSBSim's positive rudder yaws the nose left (minisgs Cn_δr < 0), hence the minus sign.
         r_ref = G_M_S2 / max(s.airspeed_m_s, 1.0) * math.sin(s.roll_rad) * math.cos(s.pitch_rad)
         rudder = -sched * (g.yaw_k_beta * s.beta_rad + g.yaw_k_r * (r_ref - s.yaw_rate_rad_s))
-        return Controls(
-            aileron=clamp(aileron, -1.0, 1.0),
-            elevator=clamp(-nose_up, -1.0, 1.0),
-            rudder=clamp(rudder, -1.0, 1.0),
-        )
+        return Controls(clamp(aileron, -1.0, 1.0), clamp(-nose_up, -1.0, 1.0),
+                        clamp(rudder, -1.0, 1.0))

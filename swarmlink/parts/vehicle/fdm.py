@@ -122,31 +122,24 @@ class Glider:
         e, n, _ = self.home_frame.point_to_local(
             f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-meters"]
         )  # one point in floats: this runs at the inner loops' rate
+        alt = f["position/h-sl-meters"] - self.home[2]
         if self.landed:
             return AircraftState(
-                north_m=float(n), east_m=float(e), alt_m=f["position/h-sl-meters"] - self.home[2],
-                v_north_m_s=0.0, v_east_m_s=0.0, v_down_m_s=0.0,
-                roll_rad=f["attitude/phi-rad"], pitch_rad=f["attitude/theta-rad"],
-                yaw_rad=f["attitude/psi-rad"], roll_rate_rad_s=0.0, pitch_rate_rad_s=0.0,
-                yaw_rate_rad_s=0.0, airspeed_m_s=0.0, beta_rad=0.0, qbar_pa=0.0,
+                float(n), float(e), alt, 0.0, 0.0, 0.0,
+                f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"],
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
             )  # fmt: skip
-        return AircraftState(
-            north_m=float(n),
-            east_m=float(e),
-            alt_m=f["position/h-sl-meters"] - self.home[2],
-            v_north_m_s=f["velocities/v-north-fps"] * FT_M,
-            v_east_m_s=f["velocities/v-east-fps"] * FT_M,
-            v_down_m_s=f["velocities/v-down-fps"] * FT_M,
-            roll_rad=f["attitude/phi-rad"],
-            pitch_rad=f["attitude/theta-rad"],
-            yaw_rad=f["attitude/psi-rad"],
-            roll_rate_rad_s=f["velocities/p-rad_sec"],
-            pitch_rate_rad_s=f["velocities/q-rad_sec"],
-            yaw_rate_rad_s=f["velocities/r-rad_sec"],
-            airspeed_m_s=f["velocities/vc-fps"] * FT_M,
-            beta_rad=f["aero/beta-rad"],
-            qbar_pa=f["aero/qbar-psf"] * PSF_PA,
-        )
+        return AircraftState(  # positional, in the fields' order: this runs at 50 Hz per unit
+            float(n), float(e), alt,
+            f["velocities/v-north-fps"] * FT_M,
+            f["velocities/v-east-fps"] * FT_M,
+            f["velocities/v-down-fps"] * FT_M,
+            f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"],
+            f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"],
+            f["velocities/vc-fps"] * FT_M,
+            f["aero/beta-rad"],
+            f["aero/qbar-psf"] * PSF_PA,
+        )  # fmt: skip
 
     def telemetry(self) -> VehicleTelemetry:
         f = self.fdm
