@@ -25,6 +25,9 @@ WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
 #: 10 km); a point still off by more than NEWTON_TOL_M (near a pole, say) goes to pymap3d's inverse
 NEWTON_STEPS = 3
 NEWTON_TOL_M = 1e-6
+#: points LocalFrame.points_to_complex keeps; beyond, it starts afresh (a few seconds of a
+#: 100-unit swarm's reports)
+POINT_MEMO_MAX = 65_536
 
 
 def _geodetic2ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
@@ -169,3 +172,23 @@ class LocalFrame:
         """Geodetic -> z = east + i·north, the laws' position type."""
         e, n, _ = self.to_local(lat_deg, lon_deg, self.alt0_m)
         return e + 1j * n
+
+    @cached_property
+    def _point_memo(self) -> dict[tuple[float, float], complex]:
+        return {}
+
+    def points_to_complex(self, lat_deg: list[float], lon_deg: list[float]) -> np.ndarray:
+        """:meth:`to_complex` of points that many callers convert alike (every agent reckons with
+        the same peer reports each tick): each point is converted once per frame, with the other
+        new ones in one call. numpy computes each element alone, so a point's value does not
+        depend on the points beside it (tested): this is :meth:`to_complex`, bit for bit."""
+        memo = self._point_memo
+        points = list(zip(lat_deg, lon_deg, strict=True))
+        new = [p for p in points if p not in memo]
+        if new:
+            if len(memo) + len(new) > POINT_MEMO_MAX:
+                memo.clear()
+            lat, lon = zip(*new, strict=True)
+            z = self.to_complex(np.array(lat), np.array(lon)).tolist()
+            memo.update(zip(new, z, strict=True))
+        return np.array([memo[p] for p in points], np.complex128)

@@ -103,3 +103,32 @@ def test_point_to_geodetic_inverts_point_to_local_in_floats() -> None:
     lat, lon, _ = edge.point_to_geodetic(5000.0, 0.0, 0.0)
     want = pymap3d.enu2geodetic(5000.0, 0.0, 0.0, 0.0, 179.99, 0.0)
     assert -180.0 <= lon <= 180.0 and abs(lon - want[1]) < 1e-9 and abs(lat - want[0]) < 1e-9
+
+
+def test_points_converted_once_answer_as_one_batch_does_bit_for_bit() -> None:
+    """points_to_complex converts each point once and keeps it for every agent that asks again:
+    whatever points a point came beside, its value is to_complex's of the whole batch, exactly
+    (the fast run's bytes rest on it), and a full memo starts afresh without changing a value."""
+    from swarmlink.laws import geo
+
+    f = LocalFrame(-37.80, 144.96, 30.0)
+    rng = np.random.default_rng(5)
+    lat = (-37.80 + rng.uniform(-0.02, 0.02, 300)).tolist()
+    lon = (144.96 + rng.uniform(-0.02, 0.02, 300)).tolist()
+    whole = f.to_complex(np.array(lat), np.array(lon))
+    for k in range(0, 300, 7):  # asked in uneven, overlapping pieces, as agents ask
+        part = f.points_to_complex(lat[k : k + 13], lon[k : k + 13])
+        assert part.dtype == np.complex128
+        assert np.array_equal(part, whole[k : k + 13])
+    assert np.array_equal(f.points_to_complex(lat, lon), whole)
+    assert np.array_equal(LocalFrame(-37.80, 144.96, 30.0).points_to_complex(lat[::-1], lon[::-1]),
+                          whole[::-1])
+    small = LocalFrame(-37.80, 144.96, 30.0)
+    old, geo.POINT_MEMO_MAX = geo.POINT_MEMO_MAX, 50
+    try:
+        for k in range(0, 300, 40):
+            assert np.array_equal(small.points_to_complex(lat[k : k + 40], lon[k : k + 40]),
+                                  whole[k : k + 40])
+            assert len(small._point_memo) <= 50
+    finally:
+        geo.POINT_MEMO_MAX = old

@@ -179,10 +179,10 @@ class Controller:
         return self.n_units > 1 and bool(self.heard_at) and self.heard(now_s) == 0
 
     def local(self, fixes: list[Fix]) -> np.ndarray:
-        """Local positions of several fixes in one call (the laws' complex metres)."""
-        lat = np.array([f.lat_deg for f in fixes])
-        lon = np.array([f.lon_deg for f in fixes])
-        return np.atleast_1d(self.cfg.frame.to_complex(lat, lon))
+        """Local positions of several fixes (the laws' complex metres), each report converted once
+        for every agent of the frame."""
+        return self.cfg.frame.points_to_complex([f.lat_deg for f in fixes],
+                                                [f.lon_deg for f in fixes])
 
     def step(self, now_s: float) -> Decision:
         """One controller tick at ``now_s``; needs an own position."""
