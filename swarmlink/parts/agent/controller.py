@@ -147,19 +147,22 @@ class Controller:
         ctl = self.cfg.controller
         fresh, held = ctl.peer_age_limit_s, ctl.peer_hold_s
         refs, positions = self.peer_refs, self.peers
-        for fixes in (refs, positions):
-            for j in [j for j, f in fixes.items() if now_s - f.t_rx_s > held]:
-                del fixes[j]
         out: dict[int, Fix] = {}
         for j in sorted(refs.keys() | positions.keys()):  # plain loops: N peers per tick
             ref, pos = refs.get(j), positions.get(j)
+            if ref is not None and now_s - ref.t_rx_s > held:
+                del refs[j]
+                ref = None
+            if pos is not None and now_s - pos.t_rx_s > held:
+                del positions[j]
+                pos = None
             if ref is not None and now_s - ref.t_rx_s <= fresh:
                 chosen = ref
             elif pos is not None and now_s - pos.t_rx_s <= fresh:
                 chosen = pos
-            elif ref is not None and now_s - ref.t_rx_s <= held:
+            elif ref is not None:
                 chosen = ref
-            elif pos is not None and now_s - pos.t_rx_s <= held:
+            elif pos is not None:
                 chosen = pos
             else:
                 continue
@@ -173,10 +176,13 @@ class Controller:
         limit = self.cfg.controller.peer_age_limit_s
         return sum(1 for t in self.heard_at.values() if now_s - t <= limit)
 
-    def network_lost(self, now_s: float) -> bool:
+    def network_lost(self, now_s: float, heard: int | None = None) -> bool:
         """No peer heard for ``peer_age_limit_s`` by a unit that had heard one (docs/theory.md
-        §17): the swarm network is gone for it, not a peer."""
-        return self.n_units > 1 and bool(self.heard_at) and self.heard(now_s) == 0
+        §17): the swarm network is gone for it, not a peer. ``heard``: :meth:`heard` at
+        ``now_s``, when the caller has it."""
+        if heard is None:
+            heard = self.heard(now_s)
+        return self.n_units > 1 and bool(self.heard_at) and heard == 0
 
     def local(self, fixes: list[Fix]) -> np.ndarray:
         """Local positions of several fixes (the laws' complex metres), each report converted once
@@ -188,7 +194,7 @@ class Controller:
         """One controller tick at ``now_s``; needs an own position."""
         own = self.own
         assert own is not None, "step before the first own position"
-        visible = self.visible(now_s)
+        visible, heard = self.visible(now_s), self.heard(now_s)
         zs = self.local([own, *visible.values()])
         own_z = complex(zs[0])
         if self.z_ref is None:
@@ -207,7 +213,7 @@ class Controller:
             peer_z = {j: (zj, f.alt_m, f.t_rx_s >= fresh)
                       for (j, f), zj in zip(visible.items(), zs[1:], strict=True)}
             dt = self.reference_dt(now_s)
-            if not self.network_lost(now_s):
+            if not self.network_lost(now_s, heard):
                 self._step_reference(peer_z, dt, now_s)
             elif self._inside_own_area(self.z_ref):
                 self._hold_formation(peer_z, now_s)
@@ -216,7 +222,7 @@ class Controller:
             kind = SetpointKind(ctl.output)
             target = self._setpoint(own, own_z)
         record = TickRecord(now_s, own_z, own.alt_m, own.v, self.z_ref, self.v_ref, self.stage,
-                            kind, len(visible), self.heard(now_s), str(self.switched_by or ""))
+                            kind, len(visible), heard, str(self.switched_by or ""))
         return Decision(kind, target, self.stage != stage_before, own_z, record)
 
     def _inside_own_area(self, z: complex) -> bool:
