@@ -89,3 +89,37 @@ def test_many_random_datagrams_raise_the_rejected_counter() -> None:
     for _ in range(2000):
         parser.feed(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80))))
     assert parser.rejected >= 1000  # nearly every random datagram holds some junk
+
+
+def test_one_packet_datagrams_decode_as_the_byte_loop_does(monkeypatch) -> None:
+    """A datagram that is one whole MAVLink 2 packet skips pymavlink's byte-by-byte framing; on
+    the fuzzer's datagrams (bad CRC, unknown ids, cut short, random), well-formed ones and signed
+    ones, it must answer as parse_buffer does: the same messages, field for field, the same
+    rejections and counters (the fields by repr: NaN is one of the fuzzer's values)."""
+    from swarmlink.adapters.mavlink import codec
+    from swarmlink.adapters.mavlink.codec import Signing
+    from swarmlink.testing.fuzz import bad_mavlink
+
+    key = Signing(bytes(range(32)))
+    signed = Encoder(5, 1, signing=key)
+    good = [Encoder(9, 1).pack(heartbeat()), signed.pack(heartbeat()), signed.pack(heartbeat())]
+    flipped = bytearray(good[0])
+    flipped[2] = 2  # an incompat flag nobody defines: the byte loop's own refusal
+    data = [*bad_mavlink(400, seed=11), *good, bytes(flipped), good[0] + good[0], good[1][:-3]]
+
+    def answers(one_packet: bool) -> list:
+        monkeypatch.setattr(codec, "_one_v2_packet", codec._one_v2_packet if one_packet
+                            else lambda data: False)
+        out = []
+        for parser in (DatagramParser(), DatagramParser(key)):
+            for d in data:
+                msgs = parser.feed(d)
+                out.append([(m.get_type(), m.get_srcSystem(), m.get_seq(), repr(m.to_dict()),
+                             m.get_signed()) for m in msgs])
+            out.append((parser.accepted, parser.rejected, parser.bad_signatures))
+        return out
+
+    fast = answers(True)
+    assert sum(codec._one_v2_packet(d) for d in data) > 200  # most take the new path
+    assert fast == answers(False)
+    assert fast[-1][0] > 0 and fast[-1][1] > 0 and fast[-1][2] > 0  # all three kinds occurred

@@ -109,6 +109,14 @@ class Encoder:
         return buf
 
 
+def _one_v2_packet(data: bytes) -> bool:
+    """Whether ``data`` is exactly one MAVLink 2 packet by its header (length, signed flag and no
+    other incompat flag): what nearly every datagram of ours is, and pymavlink's parser frames
+    and decodes it byte loop aside as :meth:`MAVLink.decode` does."""
+    return (len(data) >= 12 and data[0] == MAVLINK_V2_MAGIC and not data[2] & ~1
+            and len(data) == data[1] + 12 + 13 * (data[2] & 1))
+
+
 class Datagram(bytes):
     """A datagram between two ends of ours in one process (fast mode's in-memory links): its
     bytes, and what the first parser without signing made of them, so the copies the hub relays
@@ -157,7 +165,13 @@ class DatagramParser:
         good: list[mavlink.MAVLink_message] = []
         rejections: list[str] = []
         try:
-            msgs = self._mav.parse_buffer(data) or []
+            if _one_v2_packet(data):  # what parse_buffer would do with it, less its byte loop
+                try:
+                    msgs = [self._mav.decode(bytearray(data))]
+                except mavlink.MAVError as err:  # robust_parsing's BAD_DATA for the packet
+                    msgs = [mavlink.MAVLink_bad_data(bytearray(data), err.message)]
+            else:
+                msgs = self._mav.parse_buffer(data) or []
         except Exception as err:  # pymavlink raises more than MAVError on some garbage
             self._reset()
             return (), (f"parser error: {err!r}",)
