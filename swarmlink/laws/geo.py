@@ -28,13 +28,17 @@ NEWTON_TOL_M = 1e-6
 #: points LocalFrame.points_to_complex keeps; beyond, it starts afresh (a few seconds of a
 #: 100-unit swarm's reports)
 POINT_MEMO_MAX = 65_536
+#: from this many new points points_to_complex converts them in one numpy call, below in floats
+POINT_BATCH_MIN = 8
 
 
 def _geodetic2ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
-    """pymap3d.geodetic2ecef (WGS-84) for one point, its formula line for line in math floats."""
+    """pymap3d.geodetic2ecef (WGS-84) for one point, its formula line for line in floats: the
+    array path's value bit for bit (tested). The hypot is numpy's, the C library's that the array
+    path calls: math.hypot rounds differently in the last bit."""
     a, b = WGS84.semimajor_axis, WGS84.semiminor_axis
     lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    n = a**2 / math.hypot(a * math.cos(lat), b * math.sin(lat))  # prime-vertical radius
+    n = a**2 / float(np.hypot(a * math.cos(lat), b * math.sin(lat)))  # prime-vertical radius
     return (
         (n + alt_m) * math.cos(lat) * math.cos(lon),
         (n + alt_m) * math.cos(lat) * math.sin(lon),
@@ -185,9 +189,13 @@ class LocalFrame:
         memo = self._point_memo
         points = list(zip(lat_deg, lon_deg, strict=True))
         new = [p for p in points if p not in memo]
-        if new:
-            if len(memo) + len(new) > POINT_MEMO_MAX:
-                memo.clear()
+        if len(memo) + len(new) > POINT_MEMO_MAX:
+            memo.clear()
+        if len(new) < POINT_BATCH_MIN:  # one float point is the array's value, without numpy
+            for p in new:
+                e, n, _ = self.point_to_local(*p, self.alt0_m)
+                memo[p] = complex(e, n)
+        else:
             lat, lon = zip(*new, strict=True)
             z = self.to_complex(np.array(lat), np.array(lon)).tolist()
             memo.update(zip(new, z, strict=True))

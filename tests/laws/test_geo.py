@@ -66,24 +66,23 @@ def test_across_the_antimeridian_and_a_pole_coordinates_stay_in_range() -> None:
 
 
 def test_one_point_gives_what_the_array_gives() -> None:
-    """A single point runs in math floats (every control tick converts one); it must answer as
-    the numpy path does, to 10 nm and 1e-12°: both are pymap3d's formula, and math's and numpy's
-    sin/cos may differ in the last bit, a few ulp of ECEF's 6.4e6 m (ulp 0.9 nm)."""
+    """A single point runs in floats (every control tick converts one); it must answer as the
+    numpy path does, bit for bit: both are pymap3d's formula with the same sin, cos and hypot,
+    so an agent's points converted either way are the same numbers (the fast run's bytes)."""
     f = LocalFrame(47.3977, 8.5456, 488.0)
     rng = np.random.default_rng(9)
-    e, n = rng.uniform(-20e3, 20e3, (2, 200))
-    u = rng.uniform(-50.0, 3000.0, 200)
+    e, n = rng.uniform(-20e3, 20e3, (2, 500))
+    u = rng.uniform(-50.0, 3000.0, 500)
     lat, lon, alt = f.to_geodetic(e, n, u)
-    for k in range(200):
+    for k in range(500):
         one = f.to_geodetic(float(e[k]), float(n[k]), float(u[k]))
-        assert np.allclose(one[:2], (lat[k], lon[k]), rtol=0, atol=1e-12)
-        assert abs(one[2] - alt[k]) < 1e-8
+        assert tuple(map(float, one)) == (lat[k], lon[k], alt[k])
         back = f.to_local(float(lat[k]), float(lon[k]), float(alt[k]))
         assert np.allclose(back, (e[k], n[k], u[k]), rtol=0, atol=2e-6)
     le, ln, lu = f.to_local(lat, lon, alt)
     rows = zip(lat.tolist(), lon.tolist(), alt.tolist(), strict=True)
     point = np.array([f.to_local(a, b, c) for a, b, c in rows])
-    assert np.max(np.abs(point - np.c_[le, ln, lu])) < 1e-8
+    assert np.array_equal(point, np.c_[le, ln, lu])
 
 
 def test_point_to_geodetic_inverts_point_to_local_in_floats() -> None:
