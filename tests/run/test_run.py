@@ -136,8 +136,10 @@ def test_tracks_csv_has_the_documented_columns(default_run):
 def test_parquet_tracks_hold_what_the_csv_holds(tmp_path: Path, small_scenario):
     import pandas as pd  # the [parquet] extra: the test extras install it
 
-    run_fast(small_scenario(units="2", tracks='"parquet"'), tmp_path / "pq", progress=False)
-    run_fast(small_scenario(units="2"), tmp_path / "csv", progress=False)
+    # 40 sim s of two units: 800 rows of every column; the format does not need the landing
+    run_fast(small_scenario(units="2", tracks='"parquet"', time_limit_s="40.0"), tmp_path / "pq",
+             progress=False)
+    run_fast(small_scenario(units="2", time_limit_s="40.0"), tmp_path / "csv", progress=False)
     pq = pd.read_parquet(tmp_path / "pq" / "tracks.parquet")
     csv_ = pd.read_csv(tmp_path / "csv" / "tracks.csv")
     assert list(pq.columns) == list(csv_.columns) and len(pq) == len(csv_) > 100
