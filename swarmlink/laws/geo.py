@@ -189,8 +189,9 @@ class LocalFrame:
         memo = self._point_memo
         points = list(zip(lat_deg, lon_deg, strict=True))
         new = [p for p in points if p not in memo]
-        if len(memo) + len(new) > POINT_MEMO_MAX:
+        if len(memo) + len(new) > POINT_MEMO_MAX:  # afresh: every point asked is new again
             memo.clear()
+            new = list(dict.fromkeys(points))
         if len(new) < POINT_BATCH_MIN:  # one float point is the array's value, without numpy
             for p in new:
                 e, n, _ = self.point_to_local(*p, self.alt0_m)

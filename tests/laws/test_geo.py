@@ -124,8 +124,8 @@ def test_points_converted_once_answer_as_one_batch_does_bit_for_bit() -> None:
                           whole[::-1])
     small = LocalFrame(-37.80, 144.96, 30.0)
     old, geo.POINT_MEMO_MAX = geo.POINT_MEMO_MAX, 50
-    try:
-        for k in range(0, 300, 40):
+    try:  # pieces that overlap the last one: some points known, the rest overflowing the memo
+        for k in range(0, 280, 20):
             assert np.array_equal(small.points_to_complex(lat[k : k + 40], lon[k : k + 40]),
                                   whole[k : k + 40])
             assert len(small._point_memo) <= 50
