@@ -25,7 +25,7 @@ WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
 #: 10 km); a point still off by more than NEWTON_TOL_M (near a pole, say) goes to pymap3d's inverse
 NEWTON_STEPS = 3
 NEWTON_TOL_M = 1e-6
-#: points LocalFrame.points_to_complex keeps; beyond, it starts afresh (a few seconds of a
+#: points LocalFrame.points_to_complex keeps; beyond, it starts afresh (about a minute of a
 #: 100-unit swarm's reports)
 POINT_MEMO_MAX = 65_536
 #: from this many new points points_to_complex converts them in one numpy call, below in floats
@@ -183,9 +183,11 @@ class LocalFrame:
 
     def points_to_complex(self, lat_deg: list[float], lon_deg: list[float]) -> np.ndarray:
         """:meth:`to_complex` of points that many callers convert alike (every agent reckons with
-        the same peer reports each tick): each point is converted once per frame, with the other
-        new ones in one call. numpy computes each element alone, so a point's value does not
-        depend on the points beside it (tested): this is :meth:`to_complex`, bit for bit."""
+        the same peer reports each tick): each point is converted once per frame, the new ones
+        in one numpy call, or in floats when they are few. numpy computes each element alone and
+        the float path is the same formula with the same sin, cos and hypot, so a point's value
+        depends neither on the points beside it nor on the path (tested): :meth:`to_complex`'s,
+        bit for bit."""
         memo = self._point_memo
         points = list(zip(lat_deg, lon_deg, strict=True))
         new = [p for p in points if p not in memo]
