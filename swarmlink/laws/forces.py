@@ -15,6 +15,8 @@ Regularisation (so coincident units or a unit on the contour give finite forces)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
@@ -34,12 +36,16 @@ KDTREE_MIN_N = 400
 
 
 def _check_z(z: npt.ArrayLike, name: str = "z") -> np.ndarray:
+    """``z`` as a flat complex128 array, every entry finite. An array that is one already is not
+    copied (an agent checks its own row several times a tick); no law writes into its input."""
     arr = np.asarray(z)
-    if not np.iscomplexobj(arr):
-        arr = arr.astype(float)
-    arr = arr.astype(np.complex128).ravel()
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
+    if arr.dtype != np.complex128:
+        if not np.iscomplexobj(arr):
+            arr = arr.astype(float)
+        arr = arr.astype(np.complex128)
+    arr = arr.ravel()
+    if not np.isfinite(arr).all():
+        bad = np.flatnonzero(~np.isfinite(arr))
         raise ParameterError(
             f"{name}[{int(bad[0])}] is not finite ({arr[bad[0]]}); positions must be finite"
         )
@@ -47,7 +53,7 @@ def _check_z(z: npt.ArrayLike, name: str = "z") -> np.ndarray:
 
 
 def _check_weight(value: float, name: str) -> float:
-    if not np.isfinite(value) or value < 0:
+    if not math.isfinite(value) or value < 0:
         raise ParameterError(f"{name}={value!r}: expected a finite weight ≥ 0")
     return float(value)
 
