@@ -356,20 +356,28 @@ class Formation:
     def _contour_forces(area: Area, zi: np.ndarray, stage: np.ndarray) -> np.ndarray:
         """The area's pull and push on units at ``zi`` in ``stage``: F_A1 in stage 1 (4.2.11),
         F̃_A2 + F_R2 after (4.4.5, 4.2.13)."""
-        p = area.params
-        out = np.zeros(zi.size, dtype=np.complex128)
         s1 = stage == Stage.COHESIVE
-        if s1.any():
-            centre, _ = area.circle
-            out[s1] += forces.attraction(
-                zi[s1], area.contour, p.k_A1, np.zeros(s1.sum(), np.int8), toward=centre
-            )
-        s2 = ~s1
-        if s2.any():
-            n = area.contour.winding_number(zi[s2])
-            out[s2] += forces.anti_chattering_attraction(zi[s2], area.contour, p.k_A2, p.k_AC, n)
-            out[s2] += forces.contour_repulsion(zi[s2], area.contour, p.k_R2, n)
+        if s1.all() or not s1.any():  # one stage for all (an agent's own row): no masks
+            return (Formation._stage1_pull(area, zi) if s1.all()
+                    else Formation._stage2_forces(area, zi))
+        out = np.zeros(zi.size, dtype=np.complex128)
+        out[s1] = Formation._stage1_pull(area, zi[s1])
+        out[~s1] = Formation._stage2_forces(area, zi[~s1])
         return out
+
+    @staticmethod
+    def _stage1_pull(area: Area, zi: np.ndarray) -> np.ndarray:
+        """F_A1 toward the stage-1 circle's centre, always on (4.2.11)."""
+        centre, _ = area.circle
+        return forces.attraction(zi, area.contour, area.params.k_A1,
+                                 np.zeros(zi.size, np.int8), toward=centre)
+
+    @staticmethod
+    def _stage2_forces(area: Area, zi: np.ndarray) -> np.ndarray:
+        """F̃_A2 + F_R2 (4.4.5, 4.2.13)."""
+        p, n = area.params, area.contour.winding_number(zi)
+        return (forces.anti_chattering_attraction(zi, area.contour, p.k_A2, p.k_AC, n)
+                + forces.contour_repulsion(zi, area.contour, p.k_R2, n))
 
     def unit_control(self, i: int, view: np.ndarray, v_i: complex, heard: np.ndarray) -> complex:
         """u_i for unit i alone on its own view (4.2.9, 4.2.10): ``view`` (N,) is where it believes

@@ -129,10 +129,11 @@ def _swarm_views(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarr
     return z, v, heard
 
 
-@pytest.mark.parametrize("stage", [Stage.COHESIVE, Stage.FORMATION])
+@pytest.mark.parametrize("stage", [Stage.COHESIVE, Stage.FORMATION, "mixed"])
 def test_a_units_own_row_is_the_swarm_wide_laws_row(stage):
     """unit_control on one unit's view is control's row for that unit (known[i] = its view):
-    F_M with a range limit and d_0, both stages, an obstacle and the saturation."""
+    F_M with a range limit and d_0, both stages and the two at once (the swarm-wide call masks
+    them, one unit's call does not), an obstacle and the saturation."""
     rng = np.random.default_rng(7)
     n = 9
     obstacle = Contour.appendix_i(2, 1, 0.0, 15, K=200, center=40 + 40j)
@@ -140,7 +141,7 @@ def test_a_units_own_row_is_the_swarm_wide_laws_row(stage):
     for trial in range(5):
         z, v, heard = _swarm_views(rng, n)
         f = Formation([Area(CIRCLE, p)], np.zeros(n, int), obstacles=[obstacle])
-        f.stage[:] = stage
+        f.stage[:] = np.arange(n) % 2 + Stage.COHESIVE if stage == "mixed" else stage
         f.remove_units([n - 1])
         whole = f.control(z, v, known=np.broadcast_to(z, (n, n)).copy(), known_mask=heard,
                           update=False)
