@@ -357,9 +357,10 @@ class Formation:
         """The area's pull and push on units at ``zi`` in ``stage``: F_A1 in stage 1 (4.2.11),
         F̃_A2 + F_R2 after (4.4.5, 4.2.13)."""
         s1 = stage == Stage.COHESIVE
-        if s1.all() or not s1.any():  # one stage for all (an agent's own row): no masks
-            return (Formation._stage1_pull(area, zi) if s1.all()
-                    else Formation._stage2_forces(area, zi))
+        if s1.all():  # one stage for all (an agent's own row): no masks
+            return Formation._stage1_pull(area, zi)
+        if not s1.any():
+            return Formation._stage2_forces(area, zi)
         out = np.zeros(zi.size, dtype=np.complex128)
         out[s1] = Formation._stage1_pull(area, zi[s1])
         out[~s1] = Formation._stage2_forces(area, zi[~s1])

@@ -113,8 +113,11 @@ def _one_v2_packet(data: bytes) -> bool:
     """Whether ``data`` is exactly one MAVLink 2 packet by its header (length, signed flag and no
     other incompat flag): what nearly every datagram of ours is, and pymavlink's parser frames
     and decodes it byte loop aside as :meth:`MAVLink.decode` does."""
-    return (len(data) >= 12 and data[0] == MAVLINK_V2_MAGIC and not data[2] & ~1
-            and len(data) == data[1] + 12 + 13 * (data[2] & 1))
+    signed = mavlink.MAVLINK_IFLAG_SIGNED
+    frame = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
+    return (len(data) >= frame and data[0] == MAVLINK_V2_MAGIC and not data[2] & ~signed
+            and len(data) == frame + data[1]
+            + (mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if data[2] & signed else 0))
 
 
 class Datagram(bytes):
