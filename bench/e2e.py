@@ -1,13 +1,16 @@
 """End-to-end figures (not a test), each beside a baseline measured in the same run.
 
-    python bench/e2e.py [--sitl [--sitl-units 12,25,50] [--sitl-speedup X]]   # --sitl: minutes
+    python bench/e2e.py [--workers 2] [--sitl [--sitl-units 12,25,50] [--sitl-speedup X]]
+    # --sitl: minutes
 
 1. Agent latency, GLOBAL_POSITION_INT in -> setpoint out (the sans-I/O core: parse, controller,
    reference step, encode), p50/p99 at N = 12 and 50 peers known (target p99 <= 5 ms).
 2. Fast-mode throughput ÷ bare JSBSim stepping of the same N gliders for the same sim time
    (target >= 0.2, goal 0.3; each wall time the best of three): what the agents, radios, hub and
    recording cost on top of the flight model; beside it the same SITL nodes stepped alone, the
-   ceiling no swarm-side speed-up can pass.
+   ceiling no swarm-side speed-up can pass. Then the same with the units stepped in ``--workers``
+   processes (``swarmlink run --workers``): its ratio is against the same one-process baseline,
+   so it uses two cores where the baseline uses one.
 3. (--sitl) sitl mode at N = 12, 25, 50 and the default speedup (or X): the real-time factor (sim
    seconds the vehicles advanced per wall second, against the speedup asked for) and whether the
    agents and radios kept up (ticks and packets made ÷ due): the orchestrator steps the vehicles,
@@ -103,11 +106,12 @@ def vehicles_only_s(n: int, sim_s: float) -> float:
 REPEATS = 3  # each wall time is the best of this many runs: the machine's noise only adds
 
 
-def fast_run(scn: scenario.Scenario) -> tuple[float, dict[str, float]]:
-    """Wall s of a fast run of ``scn`` (outputs not written), and each part's loops' share."""
+def fast_run(scn: scenario.Scenario, workers: int = 1) -> tuple[float, dict[str, float]]:
+    """Wall s of a fast run of ``scn`` (outputs not written; the workers started before the clock
+    starts, as the vehicles are built), and each part's loops' share."""
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder(Path(d), scn)
-        swarm = FastSwarm(scn, rec, timed=True)
+        swarm = FastSwarm(scn, rec, timed=True, workers=workers)
         t0 = time.perf_counter()
         swarm.run()
         wall = time.perf_counter() - t0
@@ -117,15 +121,17 @@ def fast_run(scn: scenario.Scenario) -> tuple[float, dict[str, float]]:
     return wall, swarm.part_s
 
 
-def fast_ratio(n: int, sim_s: float) -> tuple[float, float]:
-    """(fast mode's wall s, bare JSBSim's wall s) for n units and sim_s, each the best of
-    ``REPEATS``, interleaved so that a slow spell of the machine hits both alike."""
+def fast_ratio(n: int, sim_s: float, workers: int) -> tuple[float, float, float]:
+    """(fast mode's wall s in one process, with ``workers``, bare JSBSim's wall s) for n units and
+    sim_s, each the best of ``REPEATS``, interleaved so that a slow spell of the machine hits all
+    alike."""
     scn = dataclasses.replace(scenario.default().with_overrides(units=n), time_limit_s=sim_s)
-    walls, bares = [], []
+    walls, parallel, bares = [], [], []
     for _ in range(REPEATS):
         walls.append(fast_run(scn)[0])
+        parallel.append(fast_run(scn, workers)[0] if workers > 1 else walls[-1])
         bares.append(bare_jsbsim_s(n, sim_s))
-    return min(walls), min(bares)
+    return min(walls), min(parallel), min(bares)
 
 
 def sitl_figures(n: int, sim_s: float, speedup: float | None = None) -> dict:
@@ -139,6 +145,8 @@ def sitl_figures(n: int, sim_s: float, speedup: float | None = None) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser()
+    p.add_argument("--workers", type=int, default=2,
+                   help="fast mode's processes for the second ratio (default: 2; 1: none)")
     p.add_argument("--sitl", action="store_true", help="also measure sitl-mode real-time factors")
     p.add_argument("--sitl-units", default="12,25,50", help="swarm sizes for --sitl (comma list)")
     p.add_argument("--sitl-speedup", type=float, default=None,
@@ -151,13 +159,19 @@ def main() -> None:
         print(f"agent latency N={n}: p50 {p50:.2f} ms, p99 {p99:.2f} ms (target p99 <= 5 ms)")
     for n in (12,):
         sim_s = 60.0
-        wall, bare = fast_ratio(n, sim_s)
+        wall, parallel, bare = fast_ratio(n, sim_s, args.workers)
         alone = min(vehicles_only_s(n, sim_s) for _ in range(REPEATS))
         print(
             f"fast mode N={n}, {sim_s:g} sim s: {wall:.1f} s wall vs bare JSBSim {bare:.1f} s "
             f"-> throughput ratio {bare / wall:.2f} (target >= 0.2, goal 0.3); its {n} SITL nodes "
             f"alone {alone:.1f} s -> ceiling {bare / alone:.2f}"
         )
+        if args.workers > 1:
+            print(
+                f"  with --workers {args.workers}: {parallel:.1f} s wall -> throughput ratio "
+                f"{bare / parallel:.2f} against the same one-process JSBSim ({wall / parallel:.2f}x "
+                f"one process's speed, on {args.workers} processes)"
+            )
         # what the 0.3 target leaves, per unit and controller tick, for everything but JSBSim
         unit_ticks = n * sim_s * scenario.default().controller.rate_hz
         budget_us = (bare / 0.3 - bare) / unit_ticks * 1e6

@@ -1,9 +1,10 @@
 """A whole 100-unit fast run against the whole default 12-unit run (not a test: minutes).
 
-    python bench/run_100.py [--scenario bench/swarm_100_local.toml] [--seed 1]
+    python bench/run_100.py [--scenario bench/swarm_100_local.toml] [--seed 1] [--workers 2]
 
-Each run is ``swarmlink run FILE --mode fast --quiet`` in a process of its own, outputs written,
-as a user runs it: first the default scenario (the baseline, in this same run), then the 100-unit
+Each run is ``swarmlink run FILE --mode fast --workers N --quiet`` in a process of its own,
+outputs written, as a user runs it (both with the same ``--workers``, default 2: this machine's
+two cores; 1 for one process): first the default scenario (the baseline, in this same run), then the 100-unit
 one (default: ``swarm_100_local.toml`` beside this script, the default's laws and radio over a
 1.2 km² area with a 300 m range). Printed for each: the wall time, the cost per unit and simulated
 second, and the outcome's verdicts (a fast run that flew badly is no result); then the 100-unit
@@ -25,10 +26,11 @@ WALL_TARGET_S = 300.0
 PER_UNIT_TARGET = 1.5
 
 
-def fly(scenario: str | None, seed: int, out: Path) -> tuple[float, dict]:
+def fly(scenario: str | None, seed: int, out: Path, workers: int) -> tuple[float, dict]:
     """(wall s, outcome) of one fast run; ``scenario`` None is the embedded default."""
     cmd = [sys.executable, "-m", "swarmlink", "run", *([scenario] if scenario else []),
-           "--mode", "fast", "--seed", str(seed), "--out", str(out), "--force", "--quiet"]
+           "--mode", "fast", "--seed", str(seed), "--workers", str(workers), "--out", str(out),
+           "--force", "--quiet"]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0, json.loads((out / "outcome.json").read_text())
@@ -50,10 +52,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default=str(HERE / "swarm_100_local.toml"))
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--workers", type=int, default=2, help="swarmlink run --workers (default 2)")
     args = p.parse_args()
+    print(f"--workers {args.workers}", flush=True)
     with tempfile.TemporaryDirectory() as d:
-        base = report("default", *fly(None, args.seed, Path(d) / "default"))
-        wall, result = fly(args.scenario, args.seed, Path(d) / "large")
+        base = report("default", *fly(None, args.seed, Path(d) / "default", args.workers))
+        wall, result = fly(args.scenario, args.seed, Path(d) / "large", args.workers)
         per = report(Path(args.scenario).stem, wall, result)
     print(f"-> wall {wall:.0f} s (target <= {WALL_TARGET_S:.0f} s: "
           f"{'met' if wall <= WALL_TARGET_S else 'NOT met'}); cost per unit and sim s "

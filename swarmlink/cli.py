@@ -54,6 +54,12 @@ def _run(args: argparse.Namespace) -> int:
                                 "processes; add --mode sitl (fast mode has no sockets)")
         for url in args.gcs:
             parse_udp_url(url)
+        if args.workers != 1 and scn.mode != scenario.Mode.FAST:
+            raise ScenarioError(f"--workers {args.workers}: sitl mode runs every part in a "
+                                "process of its own already; --workers is fast mode's")
+        if not 1 <= args.workers <= scn.n_units:
+            raise ScenarioError(f"--workers {args.workers}: give 1 to the number of units "
+                                f"({scn.n_units})")
     except (ScenarioError, ParameterError) as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
@@ -63,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         with stop_signals():
             result = run(scn, out, progress=not args.quiet, force=args.force, checked=pre,
-                         gcs=args.gcs)
+                         gcs=args.gcs, workers=args.workers)
     except OutputError as err:
         print(f"swarmlink run: {err}", file=sys.stderr)
         return 2
@@ -143,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run folder, new or empty (default: runs/STEM-MODE-seedN, STEM the file's)")
     run.add_argument("--units", type=int, default=None, help="override the number of units")
     run.add_argument("--speedup", type=float, default=None, help="override scenario.speedup (sitl)")
+    run.add_argument("--workers", type=int, default=1, metavar="N",
+                     help="fast: step the units' vehicles and agents in N processes, same outputs "
+                     "byte for byte (default 1; 2 on two cores roughly halves a 100-unit run)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--gcs", action="append", default=[], metavar="udp:HOST:PORT",
                      help="sitl: stream every vehicle to this ground station and route its commands "

@@ -39,14 +39,17 @@ def release_states(scn: Scenario) -> list[InitialState]:
     ]
 
 
-def vehicles(scn: Scenario, clock: Clock, outs: tuple[Address, ...]) -> list[SitlNode]:
-    """Every unit's SITL vehicle on ``clock``, streaming to ``outs`` as well as to its peers; its
-    sim time 0 is ``scn.start_utc`` (SYSTEM_TIME, the signing timestamps)."""
+def vehicles(scn: Scenario, clock: Clock, outs: tuple[Address, ...],
+             units: range | None = None) -> list[SitlNode]:
+    """Each unit's SITL vehicle (every unit's, or those of ``units``) on ``clock``, streaming to
+    ``outs`` as well as to its peers; its sim time 0 is ``scn.start_utc`` (SYSTEM_TIME, the
+    signing timestamps)."""
+    states = release_states(scn)
     return [
-        make_node(st, clock, system_id=k + 1, aircraft=scn.units.aircraft,
+        make_node(states[k], clock, system_id=k + 1, aircraft=scn.units.aircraft,
                   fdm_rate_hz=FDM_RATE_HZ, outs=outs, unix_epoch_s=scn.start_utc.timestamp(),
                   signing=signing_for(scn.mavlink.signing_key), params=vehicle_params(scn))
-        for k, st in enumerate(release_states(scn))
+        for k in (range(scn.n_units) if units is None else units)
     ]
 
 
@@ -56,9 +59,11 @@ def vehicle_params(scn: Scenario) -> dict[str, float]:
             "FINAL_GLIDE": 1.0 if scn.units.final_glide else 0.0}
 
 
-def agents(scn: Scenario) -> list[Agent]:
+def agents(scn: Scenario, units: range | None = None) -> list[Agent]:
+    """Each unit's agent (every unit's, or those of ``units``)."""
     areas = scn.formation_areas()  # once for every agent: building the weights takes a while
-    return [Agent(AgentConfig.from_scenario(scn, k, areas)) for k in range(scn.n_units)]
+    return [Agent(AgentConfig.from_scenario(scn, k, areas))
+            for k in (range(scn.n_units) if units is None else units)]
 
 
 # --- sitl mode: the same parts as processes ------------------------------------------------------

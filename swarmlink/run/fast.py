@@ -1,16 +1,18 @@
-"""fast mode: every part's I/O loop in this process, polled in a fixed order on one step clock.
+"""fast mode: every part's I/O loop polled in a fixed order on one step clock, in this process or,
+for the units' vehicles and agents, in worker processes beside it.
 
 The loops are the ones sitl mode's processes serve (:class:`VehicleLoop`, :class:`AgentLoop`,
 :class:`HubLoop`, :class:`RadioLoop`, and the recorder's :class:`StreamRecorder`); here their
 transports are in-memory links (:class:`MemoryHub` for MAVLink datagrams, a
 :class:`MemoryCanNetwork` for the radio layer) and their clocks one :class:`StepClock`. Each step
-of one controller period: the vehicles fly to the new time, the recorder reads their streams, the
-agents tick, the radios tick, the hub relays. One thread, a fixed order: a seed fixes the outcome,
-byte for byte.
+of one controller period: the vehicles fly to the new time, the agents tick, the recorder reads
+the vehicles' streams, the radios tick, the hub relays. A fixed order: a seed fixes the outcome,
+byte for byte, with one process or several (:mod:`swarmlink.run.units`).
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -18,65 +20,84 @@ from typing import Any
 
 from swarmlink.adapters.can.bus import MemoryCanNetwork
 from swarmlink.adapters.mavlink.transport import Address, MemoryHub
-from swarmlink.parts.agent.loop import AgentLoop
-from swarmlink.parts.clock import FollowClock, StepClock
+from swarmlink.errors import ParameterError
+from swarmlink.parts.clock import StepClock
 from swarmlink.parts.hub.loop import RECEIVES as HUB_RECEIVES
 from swarmlink.parts.hub.loop import HubLoop
 from swarmlink.parts.hub.relay import HubConfig, SwarmHub
 from swarmlink.parts.radio import host
 from swarmlink.parts.radio.loop import RadioLoop
-from swarmlink.parts.vehicle.loop import VehicleLoop
-from swarmlink.run import build
 from swarmlink.run.interrupts import raise_pending, signal_name
 from swarmlink.run.outputs import Progress, write_outputs
 from swarmlink.run.recording import Recorder, StreamRecorder
 from swarmlink.run.scoring import lost_units, outcome, sum_counts
+from swarmlink.run.units import (
+    HUB,
+    RECORDER,
+    StepOut,
+    UnitGroup,
+    WorkerLostError,
+    WorkerUnits,
+    spans,
+    to_vehicle,
+    vehicle_address,
+)
 from swarmlink.scenario import Scenario
 
-HUB: Address = "hub"
-RECORDER: Address = "recorder"
+__all__ = ["HUB", "RECORDER", "FastSwarm", "run_fast", "vehicle_address"]
 
-
-def vehicle_address(k: int) -> Address:
-    return ("vehicle", k)
+log = logging.getLogger(__name__)
 
 
 class FastSwarm:
-    """Every part of the scenario in this process over in-memory links, lock-stepped."""
+    """Every part of the scenario over in-memory links, lock-stepped: in this process, or with
+    ``workers`` > 1 the vehicles and agents of all but the first span of units in worker processes
+    (:mod:`swarmlink.run.units`), with the same outputs byte for byte."""
 
-    def __init__(self, scn: Scenario, recorder: Recorder, timed: bool = False):
+    def __init__(self, scn: Scenario, recorder: Recorder, timed: bool = False, workers: int = 1):
+        if not 1 <= workers <= scn.n_units:
+            raise ParameterError(f"workers must be 1 to the number of units ({scn.n_units}), "
+                                 f"got {workers}")
         self.scn, self.rec = scn, recorder
         #: ``timed``: wall seconds spent in each part's loops so far (benchmarks: where time goes)
         self.part_s: dict[str, float] | None = None
         self.clock = StepClock()
         self.net = net = MemoryHub(tap=self._tap)
+        self._setpoints: list[bytes] = []  # this step's, for the tlog after the vehicles' streams
         wire = MemoryCanNetwork()
         n = scn.n_units
-        nodes = build.vehicles(scn, self.clock, outs=(RECORDER,))
-        self.vehicles = [VehicleLoop(v, net.transport(vehicle_address(k))) for k, v in enumerate(nodes)]
+        own, *others = spans(n, workers)
+        self.workers = [WorkerUnits(scn, units, net) for units in others]  # they start meanwhile
+        self.units = UnitGroup(scn, own, self.clock, net, wire, recorder.track)
+        self.vehicles, self.agents = self.units.vehicles, self.units.agents  # this process's
         self.recorder = StreamRecorder(recorder, net.transport(RECORDER),
                                        {vehicle_address(k): k for k in range(n)}, self.clock)
-        self.agents = [
-            AgentLoop(agent, net.transport(("agent", k)), vehicle_address(k),
-                      net.transport(("agent-swarm", k)), HUB, wire.bus(receive=()),
-                      FollowClock(self.clock), recorder.track(k))
-            for k, agent in enumerate(build.agents(scn))
-        ]  # fmt: skip
         self.radio = RadioLoop(host.swarm_router(scn), wire.bus(receive=host.RECEIVES), self.clock,
                                host.TICK_S, record=recorder.can_log.on_frame)
         self.hub = HubLoop(SwarmHub(HubConfig.from_scenario(scn)), net.transport(HUB),
                            wire.bus(receive=HUB_RECEIVES), self.clock)
+        self._worker_bus = wire.bus(receive=())  # the workers' agents' radio positions
         self.dead: set[int] = set()
         self.network_dead = False
-        #: one step, in this order: the vehicles fly, the recorder reads them, agents, radios, hub
-        self._parts: tuple[tuple[str, Callable[[], object]], ...] = (
-            ("vehicles", self._poll_vehicles), ("recorder", self.recorder.poll),
-            ("agents", self._poll_agents), ("radio", self.radio.poll), ("hub", self._poll_hub),
-        )
+        #: each worker's (vehicles', agents') refusals, read when it closes
+        self._worker_counts: list[tuple[list[dict[str, int]], list[dict[str, int]]]] = []
+        #: one step, in this order: the vehicles fly, the agents tick (a worker's, beside this
+        #: process's), the recorder reads the vehicles, then the radios and the hub
+        parts: list[tuple[str, Callable[[], object]]] = [
+            ("vehicles", self.units.poll_vehicles), ("agents", self.units.poll_agents)]
+        if self.workers:
+            parts.append(("workers", self._from_workers))
+        parts.append(("recorder", self._record))
+        if self.workers:
+            parts.append(("ahead", self._fly_ahead))
+        parts += [("radio", self.radio.poll), ("hub", self._poll_hub)]
+        self._parts = tuple(parts)
         if timed:
             self.part_s = dict.fromkeys((name for name, _ in self._parts), 0.0)
-        for a in self.agents:  # t = 0: each agent's first heartbeat makes its vehicle stream to it
-            a.poll()
+        self.units.poll_agents()  # t = 0: each agent's first heartbeat makes its vehicle stream
+        self._from_workers()  # (a worker's agents send theirs unasked)
+        self._record()
+        self._fly_ahead()
 
     @property
     def t_s(self) -> float:
@@ -84,11 +105,12 @@ class FastSwarm:
 
     def _tap(self, data: bytes, src: Address, dst: Address) -> None:
         """What the agents send their vehicles goes into the tlog too (one process sees it)."""
-        if isinstance(dst, tuple) and dst[0] == "vehicle":
-            self.rec.setpoint(data, self.clock.now_s())
+        if to_vehicle(dst):
+            self._setpoints.append(data)
 
     def step(self) -> None:
-        self.clock.advance(1.0 / self.scn.controller.rate_hz)
+        t_s = self.clock.advance(1.0 / self.scn.controller.rate_hz)
+        self._to_workers(lambda w: w.tick(t_s))
         t = self.part_s
         for part, poll in self._parts:
             if t is None:
@@ -98,14 +120,59 @@ class FastSwarm:
                 poll()
                 t[part] += time.perf_counter() - t0
 
-    def _poll_vehicles(self) -> None:
-        for k, v in enumerate(self.vehicles):
-            if k not in self.dead:
-                v.poll()
+    def _to_workers(self, send: Callable[[WorkerUnits], None]) -> None:
+        for w in self.workers:
+            if not w.lost:
+                try:
+                    send(w)
+                except WorkerLostError as err:
+                    self._lost(w, err)
 
-    def _poll_agents(self) -> None:
-        for a in self.agents:
-            a.poll()
+    def _lost(self, w: WorkerUnits, err: WorkerLostError) -> None:
+        """Its units are lost, as a killed process's are in sitl mode; the others fly on."""
+        log.error("%s; its units are lost", err)
+        self.dead.update(w.units)
+
+    def _fly_ahead(self) -> None:
+        """The workers' vehicles fly the next step now, while this process serves the radios and
+        the hub, if the run goes on (as :meth:`run` decides it)."""
+        if self.t_s < self.scn.time_limit_s - 1e-9 and not self.rec.done(self.dead):
+            t_next = self.t_s + 1.0 / self.scn.controller.rate_hz  # as StepClock.advance adds
+            self._to_workers(lambda w: w.fly(t_next))
+
+    def _from_workers(self) -> None:
+        """The workers' step, fed on after this process's units' in unit order: their streams to
+        the recorder, their setpoints to the tlog, their tick records, what their agents sent
+        the hub and the radio medium."""
+        for w in self.workers:
+            out = self._receive(w)
+            if out is None:
+                continue
+            for data, k in out.to_recorder:
+                w.vehicles[k].send(data, RECORDER)
+            self._setpoints += out.setpoints
+            self.rec.tracks += out.tracks
+            for data, k in out.to_hub:
+                w.swarm[k].send(data, HUB)
+            for m in out.frames:
+                self._worker_bus.send(m)
+
+    def _receive(self, w: WorkerUnits) -> StepOut | None:
+        if w.lost:
+            return None
+        try:
+            return w.receive()
+        except WorkerLostError as err:
+            self._lost(w, err)
+            return None
+
+    def _record(self) -> None:
+        """The vehicles' streams of this step into the tlog, then what the agents sent them."""
+        self.recorder.poll()
+        now = self.clock.now_s()
+        for data in self._setpoints:
+            self.rec.setpoint(data, now)
+        self._setpoints.clear()
 
     def _poll_hub(self) -> None:
         if not self.network_dead:
@@ -114,7 +181,11 @@ class FastSwarm:
     def kill(self, unit: int) -> None:
         """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""
         self.dead.add(unit)
-        self.vehicles[unit].close()
+        if unit in self.units.units:
+            self.units.kill(unit)
+        for w in self.workers:
+            if unit in w.units:
+                w.kills.append(unit)
 
     def kill_network(self) -> None:
         """The swarm network stops (a dead hub): what the agents send it vanishes from now on.
@@ -133,24 +204,31 @@ class FastSwarm:
                 break
         return self.t_s
 
+    def rejections(self) -> dict[str, dict[str, int]]:
+        """What the vehicles and the agents refused, summed over the units (the workers' when
+        they close: call after :meth:`close`)."""
+        vehicles, agents = self.units.rejections()
+        for v, a in self._worker_counts:
+            vehicles += v
+            agents += a
+        return {"sitl": sum_counts(vehicles), "agent": sum_counts(agents)}
+
     def close(self) -> None:
-        for k, v in enumerate(self.vehicles):
-            if k not in self.dead:
-                v.close()
-        for a in self.agents:
-            a.close()
+        self.units.close()
+        self._worker_counts = [w.close() for w in self.workers]
         self.radio.close()
         if not self.network_dead:
             self.hub.close()
         self.recorder.close()
+        self._worker_bus.shutdown()
 
 
 def run_fast(scn: Scenario, out_dir: Path, progress: bool = True,
-             warnings: Sequence[str] = ()) -> dict[str, Any]:
-    """Run ``scn`` in fast mode; Ctrl-C (or SIGTERM, SIGHUP: :class:`Interrupted`) stops it where
-    it is, scored and written as recorded."""
+             warnings: Sequence[str] = (), workers: int = 1) -> dict[str, Any]:
+    """Run ``scn`` in fast mode (``workers`` processes stepping its units); Ctrl-C (or SIGTERM,
+    SIGHUP: :class:`Interrupted`) stops it where it is, scored and written as recorded."""
     rec = Recorder(out_dir, scn)
-    swarm = FastSwarm(scn, rec)
+    swarm = FastSwarm(scn, rec, workers=workers)
     bar = Progress(scn, progress)
     interrupted: str | None = None
     try:
@@ -164,8 +242,7 @@ def run_fast(scn: Scenario, out_dir: Path, progress: bool = True,
     lost = lost_units(rec, swarm.dead)
     hub = swarm.hub.counters()
     rejected = {
-        "sitl": sum_counts(v.node.endpoint.rejections() for v in swarm.vehicles),
-        "agent": sum_counts(a.rejections() for a in swarm.agents),
+        **swarm.rejections(),
         "hub": hub.rejections(),
         "radio": {"undecodable": rec.can_log.undecodable},
     }

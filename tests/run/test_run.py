@@ -324,6 +324,18 @@ def test_sigkill_of_the_orchestrator_takes_its_children_with_it(tmp_path: Path):
 
 
 @pytest.mark.slow
+def test_the_default_run_with_two_workers_writes_the_same_four_files(default_run, tmp_path: Path):
+    """``swarmlink run --workers 2``, a whole flight to the last touchdown: the worker's flight
+    ahead must stop with the run, and every output is one process's, byte for byte."""
+    out, _ = default_run
+    cmd = [sys.executable, "-m", "swarmlink", "run", "--workers", "2", "--out",
+           str(tmp_path / "two"), "--quiet"]
+    assert subprocess.run(cmd, capture_output=True, text=True).returncode == 0
+    for name in ("flight.tlog", "can.blf", "tracks.csv", "outcome.json"):
+        assert (out / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+
+
+@pytest.mark.slow
 def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_run):
     fast_dir, fast = default_run
     result = run_sitl(scenario.default(), tmp_path, progress=False)

@@ -1,0 +1,126 @@
+"""fast mode with worker processes (``swarmlink run --workers N``): the same outputs byte for byte
+as one process, a unit killed in a worker as in one process, a worker killed and its units lost."""
+
+import logging
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from swarmlink.cli import main
+from swarmlink.run.fast import FastSwarm, run_fast
+from swarmlink.run.recording import Recorder
+from swarmlink.run.scoring import lost_units, outcome
+from swarmlink.run.units import spans
+
+OUTPUTS = ("flight.tlog", "can.blf", "tracks.csv", "outcome.json")
+
+
+@pytest.mark.parametrize(("n", "workers"), [(n, w) for n in (1, 2, 3, 5, 12, 34, 100)
+                                             for w in (1, 2, 3, 4) if w <= n])
+def test_the_spans_cover_every_unit_once_in_order_and_the_own_is_the_smaller(n, workers):
+    got = spans(n, workers)
+    assert len(got) == workers and all(len(s) > 0 for s in got)
+    assert [k for s in got for k in s] == list(range(n))
+    if workers > 1:
+        assert len(got[0]) <= min(len(s) for s in got[1:])
+
+
+def test_workers_outside_one_to_the_units_are_refused(tmp_path: Path, small_scenario):
+    scn = small_scenario(units="2")
+    for workers in (0, 3):
+        with pytest.raises(ValueError, match=f"workers must be 1 to the number of units \\(2\\), "
+                                             f"got {workers}"):
+            FastSwarm(scn, Recorder(tmp_path, scn), workers=workers)
+
+
+def test_the_cli_says_where_workers_do_not_apply(capsys):
+    assert main(["run", "--mode", "sitl", "--workers", "2", "--quiet"]) == 2
+    assert "--workers is fast mode's" in capsys.readouterr().err
+    assert main(["run", "--workers", "13", "--quiet"]) == 2
+    assert "--workers 13: give 1 to the number of units (12)" in capsys.readouterr().err
+
+
+def test_three_processes_write_what_one_writes_byte_for_byte(tmp_path: Path, small_scenario):
+    """Units 2-5 in two workers: the tlog, CAN log, tracks and outcome are one process's."""
+    scn = small_scenario(units="5", time_limit_s="45.0")
+    run_fast(scn, tmp_path / "one", progress=False)
+    run_fast(scn, tmp_path / "three", progress=False, workers=3)
+    for name in OUTPUTS:
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "three" / name).read_bytes(), name
+
+
+def _killed_at(scn, out: Path, workers: int, unit: int, t_kill_s: float, t_end_s: float):
+    rec = Recorder(out, scn)
+    swarm = FastSwarm(scn, rec, workers=workers)
+    while swarm.t_s < t_kill_s:
+        swarm.step()
+    swarm.kill(unit)  # after its worker flew the next step ahead: that flight must not count
+    while swarm.t_s < t_end_s:
+        swarm.step()
+    swarm.close()
+    rec.close()
+    return swarm, rec
+
+
+def test_a_vehicle_killed_in_a_worker_stops_as_in_one_process(tmp_path: Path, small_scenario):
+    scn = small_scenario(units="4")
+    one, rec_one = _killed_at(scn, tmp_path / "one", 1, 3, 20.0, 35.0)
+    two, rec_two = _killed_at(scn, tmp_path / "two", 2, 3, 20.0, 35.0)
+    assert 3 in two.dead and 3 not in two.units.units  # unit 4 flew in the worker
+    assert (tmp_path / "one" / "flight.tlog").read_bytes() == (
+        tmp_path / "two" / "flight.tlog").read_bytes()
+    assert rec_one.tracks == rec_two.tracks
+    last = rec_two.watch[3].position
+    assert last is not None and 19000 <= last.time_boot_ms <= 20000  # silent since the kill
+    assert one.rejections() == two.rejections()
+
+
+def test_a_killed_worker_loses_its_units_and_the_run_says_so(
+    tmp_path: Path, small_scenario, caplog: pytest.LogCaptureFixture
+):
+    scn = small_scenario(units="3")
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec, workers=2)
+    (worker,) = swarm.workers
+    while swarm.t_s < 10.0:
+        swarm.step()
+    os.kill(worker.proc.pid, signal.SIGKILL)
+    with caplog.at_level(logging.ERROR, logger="swarmlink.run.fast"):
+        duration = swarm.run()  # unit 1 flies on and lands: the run ends there
+    swarm.close()
+    rec.close()
+    assert duration < scn.time_limit_s
+    assert swarm.dead == set(worker.units) == {1, 2}
+    assert any(f"the worker of units 2-3 (pid {worker.proc.pid}) stopped" in r.message
+               and "its units are lost" in r.message for r in caplog.records)
+    result = outcome(scn, rec, swarm.hub.counters(), duration, lost_units(rec, swarm.dead))
+    assert [u["lost"] for u in result["units"]] == [False, True, True]
+    assert result["units"][0]["inside"]
+    assert ("units_lost", [2, 3]) in [(p["problem"], p["units"]) for p in result["problems"]]
+
+
+def test_a_flight_ahead_the_run_never_stepped_into_counts_for_nothing(small_scenario):
+    """A worker flies its vehicles a step ahead; if the run stops first, or kills a vehicle, that
+    flight never happened: what the vehicles refused in it is not counted (in this process, the
+    worker's side of the pipe on its own)."""
+    from swarmlink.run.units import ServedUnits, vehicle_address
+
+    served = ServedUnits(small_scenario(units="2"), range(2))
+    try:
+        served.group.poll_agents()
+        served.out()
+        before = served.rejections()[0]
+        served.hub.send(b"\xfd\x09garbled", vehicle_address(1))  # waits for unit 2's vehicle
+        served.fly(0.1)
+        assert served.group.rejections()[0][1] != before[1]  # the flight refused it ...
+        assert served.rejections()[0] == before  # ... and the answer does not count it yet
+        served.tick(0.1, [], [1])  # unit 2 killed before the step: its flight never happened
+        assert served.rejections()[0][1] == before[1]
+        served.hub.send(b"\xfd\x09garbled", vehicle_address(0))
+        served.fly(0.2)
+        served.tick(0.2, [], [])  # stepped into: unit 1's refusal counts from here
+        assert served.rejections()[0][0] != before[0]
+    finally:
+        served.close()
