@@ -34,10 +34,12 @@ from swarmlink.run.scoring import lost_units, outcome, sum_counts
 from swarmlink.run.units import (
     HUB,
     RECORDER,
+    Flown,
     StepOut,
     UnitGroup,
     WorkerLostError,
     WorkerUnits,
+    agent_address,
     spans,
     to_vehicle,
     vehicle_address,
@@ -51,7 +53,7 @@ log = logging.getLogger(__name__)
 
 class FastSwarm:
     """Every part of the scenario over in-memory links, lock-stepped: in this process, or with
-    ``workers`` > 1 the vehicles and agents of all but the first span of units in worker processes
+    ``workers`` > 1 most of the units' vehicles and agents in worker processes
     (:mod:`swarmlink.run.units`), with the same outputs byte for byte."""
 
     def __init__(self, scn: Scenario, recorder: Recorder, timed: bool = False, workers: int = 1):
@@ -67,7 +69,7 @@ class FastSwarm:
         wire = MemoryCanNetwork()
         n = scn.n_units
         own, *others = spans(n, workers)
-        self.workers = [WorkerUnits(scn, units, net) for units in others]  # they start meanwhile
+        self.workers = [WorkerUnits(scn, span, net) for span in others]  # they start meanwhile
         self.units = UnitGroup(scn, own, self.clock, net, wire, recorder.track)
         self.vehicles, self.agents = self.units.vehicles, self.units.agents  # this process's
         self.recorder = StreamRecorder(recorder, net.transport(RECORDER),
@@ -79,12 +81,15 @@ class FastSwarm:
         self._worker_bus = wire.bus(receive=())  # the workers' agents' radio positions
         self.dead: set[int] = set()
         self.network_dead = False
-        #: each worker's (vehicles', agents') refusals, read when it closes
-        self._worker_counts: list[tuple[list[dict[str, int]], list[dict[str, int]]]] = []
-        #: one step, in this order: the vehicles fly, the agents tick (a worker's, beside this
-        #: process's), the recorder reads the vehicles, then the radios and the hub
-        parts: list[tuple[str, Callable[[], object]]] = [
-            ("vehicles", self.units.poll_vehicles), ("agents", self.units.poll_agents)]
+        self._ahead = False  # the workers' vehicles have flown the next step already
+        #: each worker's (vehicles', agents') refusals by unit, read when it closes
+        self._worker_counts: list[tuple[dict[int, dict[str, int]], dict[int, dict[str, int]]]] = []
+        #: one step, in this order: the vehicles fly (a worker's flew ahead), the agents tick (a
+        #: worker's beside this process's), the recorder reads the vehicles, the radios, the hub
+        parts: list[tuple[str, Callable[[], object]]] = [("vehicles", self.units.poll_vehicles)]
+        if self.workers:
+            parts.append(("flown", self._flown))
+        parts.append(("agents", self.units.poll_agents))
         if self.workers:
             parts.append(("workers", self._from_workers))
         parts.append(("recorder", self._record))
@@ -110,7 +115,10 @@ class FastSwarm:
 
     def step(self) -> None:
         t_s = self.clock.advance(1.0 / self.scn.controller.rate_hz)
-        self._to_workers(lambda w: w.tick(t_s))
+        if not self._ahead:  # the run had not meant to go on: the flight comes now
+            self._to_workers(lambda w: w.fly(t_s))
+        self._ahead = False
+        self._to_workers(WorkerUnits.tick)
         t = self.part_s
         for part, poll in self._parts:
             if t is None:
@@ -133,31 +141,7 @@ class FastSwarm:
         log.error("%s; its units are lost", err)
         self.dead.update(w.units)
 
-    def _fly_ahead(self) -> None:
-        """The workers' vehicles fly the next step now, while this process serves the radios and
-        the hub, if the run goes on (as :meth:`run` decides it)."""
-        if self.t_s < self.scn.time_limit_s - 1e-9 and not self.rec.done(self.dead):
-            t_next = self.t_s + 1.0 / self.scn.controller.rate_hz  # as StepClock.advance adds
-            self._to_workers(lambda w: w.fly(t_next))
-
-    def _from_workers(self) -> None:
-        """The workers' step, fed on after this process's units' in unit order: their streams to
-        the recorder, their setpoints to the tlog, their tick records, what their agents sent
-        the hub and the radio medium."""
-        for w in self.workers:
-            out = self._receive(w)
-            if out is None:
-                continue
-            for data, k in out.to_recorder:
-                w.vehicles[k].send(data, RECORDER)
-            self._setpoints += out.setpoints
-            self.rec.tracks += out.tracks
-            for data, k in out.to_hub:
-                w.swarm[k].send(data, HUB)
-            for m in out.frames:
-                self._worker_bus.send(m)
-
-    def _receive(self, w: WorkerUnits) -> StepOut | None:
+    def _receive(self, w: WorkerUnits) -> Any:
         if w.lost:
             return None
         try:
@@ -165,6 +149,42 @@ class FastSwarm:
         except WorkerLostError as err:
             self._lost(w, err)
             return None
+
+    def _flown(self) -> None:
+        """The workers' flight, after this process's vehicles' in unit order: their streams to
+        the recorder, what they sent agents of this process; none of a unit killed since."""
+        for w in self.workers:
+            flown: Flown | None = self._receive(w)
+            if flown is None:
+                continue
+            for data, k in flown.streams:
+                if k not in self.dead:
+                    w.vehicles[k].send(data, RECORDER)
+            for data, k in flown.to_agents:
+                if k not in self.dead:
+                    w.vehicles[k].send(data, agent_address(k))
+
+    def _fly_ahead(self) -> None:
+        """The workers' vehicles fly the next step now, while this process serves the radios and
+        the hub, if the run goes on (as :meth:`run` decides it)."""
+        if self.t_s < self.scn.time_limit_s - 1e-9 and not self.rec.done(self.dead):
+            t_next = self.t_s + 1.0 / self.scn.controller.rate_hz  # as StepClock.advance adds
+            self._to_workers(lambda w: w.fly(t_next))
+            self._ahead = True
+
+    def _from_workers(self) -> None:
+        """The workers' agents' tick, fed on after this process's agents' in unit order: their
+        setpoints to the tlog, their tick records, what they sent the hub and the radio medium."""
+        for w in self.workers:
+            out: StepOut | None = self._receive(w)
+            if out is None:
+                continue
+            self._setpoints += out.setpoints
+            self.rec.tracks += out.tracks
+            for data, k in out.to_hub:
+                w.swarm[k].send(data, HUB)
+            for m in out.frames:
+                self._worker_bus.send(m)
 
     def _record(self) -> None:
         """The vehicles' streams of this step into the tlog, then what the agents sent them."""
@@ -181,8 +201,7 @@ class FastSwarm:
     def kill(self, unit: int) -> None:
         """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""
         self.dead.add(unit)
-        if unit in self.units.units:
-            self.units.kill(unit)
+        self.units.kill(unit)
         for w in self.workers:
             if unit in w.units:
                 w.kills.append(unit)
@@ -209,9 +228,9 @@ class FastSwarm:
         they close: call after :meth:`close`)."""
         vehicles, agents = self.units.rejections()
         for v, a in self._worker_counts:
-            vehicles += v
-            agents += a
-        return {"sitl": sum_counts(vehicles), "agent": sum_counts(agents)}
+            vehicles |= v
+            agents |= a
+        return {"sitl": sum_counts(vehicles.values()), "agent": sum_counts(agents.values())}
 
     def close(self) -> None:
         self.units.close()

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, NamedTuple
 
 import can
 
@@ -50,6 +50,11 @@ def vehicle_address(k: int) -> Address:
     return ("vehicle", k)
 
 
+def agent_address(k: int) -> Address:
+    """Where unit k's agent talks to its vehicle."""
+    return ("agent", k)
+
+
 def swarm_address(k: int) -> Address:
     """Where unit k's agent hears the swarm hub."""
     return ("agent-swarm", k)
@@ -60,6 +65,12 @@ def to_vehicle(dst: Address) -> bool:
     return isinstance(dst, tuple) and dst[0] == "vehicle"
 
 
+#: a unit's vehicle's and agent's shares of its work in a fast step (the timed parts of 60 sim s
+#: at 100 units with 2 workers)
+VEHICLE_SHARE, AGENT_SHARE = 0.45, 0.55
+WORKER_AGENT_COST = 1.1  # an agent in a worker against one in the run (its relays: pickled, put)
+
+
 def serve_units(n: int) -> float:
     """What the run's own process does beside its units (the recorder, the radios, the hub), in
     units' worth of vehicle and agent work: fitted to the timed parts of 60 sim s with 2 workers,
@@ -68,42 +79,65 @@ def serve_units(n: int) -> float:
     return 0.15 * n**1.2
 
 
-def spans(n: int, workers: int) -> list[range]:
-    """``n`` units in ``workers`` contiguous spans, the first the run's own, each worker's as
-    equal as they come: the own span is smaller by :func:`serve_units`, so that every process
-    has about as much to do each step."""
+class Span(NamedTuple):
+    """One process's units: those whose vehicles it flies, those whose agents it ticks."""
+
+    vehicles: range
+    agents: range
+
+
+def spans(n: int, workers: int) -> list[Span]:
+    """``n`` units over ``workers`` processes, the first the run's own, in contiguous spans.
+
+    A step has two phases (docs/architecture.md §4): the agents tick everywhere; then the run
+    serves its recorder, radios and hub while the workers fly their vehicles ahead. So the run
+    flies the fewest vehicles, enough that the workers' flight lasts about as long as its serving
+    (:func:`serve_units`), and ticks as many agents as keep it as busy as a worker in the first
+    phase; the agents of units whose vehicles fly in the first worker talk to them through the
+    pipe. Where the serving is short (few units), both spans are one, as balanced on the whole."""
     if workers == 1:
-        return [range(n)]
-    own = int((n - serve_units(n) * (workers - 1)) / workers + 0.5)
-    own = max(1, min(n - workers + 1, own))
-    size, extra = divmod(n - own, workers - 1)
-    bounds = [0, own]
-    for w in range(workers - 1):
+        return [Span(range(n), range(n))]
+    v, a, rest = VEHICLE_SHARE, AGENT_SHARE, workers - 1
+    a_worker = a * WORKER_AGENT_COST  # a worker's agent also costs its relays through the pipe
+    s = serve_units(n)
+    own_v = max(0.0, n - s / v * rest)  # the workers' vehicles fly as long as the run serves
+    # as busy as a worker while the agents tick
+    own_a = (n * a_worker / rest - own_v * v) / (a + a_worker / rest)
+    if own_v >= own_a:  # a short serving: one span, its vehicles and agents as busy as a worker's
+        own_v = own_a = n * a / (rest * (v + a) + a)
+    xa = max(1, min(n - rest, int(own_a + 0.5)))
+    xv = max(0, min(xa, int(own_v + 0.5)))
+    size, extra = divmod(n - xa, rest)
+    bounds = [0, xa]
+    for w in range(rest):
         bounds.append(bounds[-1] + size + (w < extra))
-    return [range(a, b) for a, b in itertools.pairwise(bounds)]
+    agents = [range(lo, hi) for lo, hi in itertools.pairwise(bounds)]
+    vehicles = [range(xv), range(xv, bounds[2]), *agents[2:]]
+    return [Span(vs, ag) for vs, ag in zip(vehicles, agents, strict=True)]
 
 
 class UnitGroup:
-    """The vehicles and agents of ``units``: each vehicle streams to its agent and to
+    """The vehicles and agents of a :class:`Span`: each vehicle streams to its agent and to
     :data:`RECORDER`, each agent sends the swarm to :data:`HUB` and its radio's position on
-    ``wire``; ``track(k)`` takes unit k's tick records."""
+    ``wire``; ``track(k)`` takes unit k's tick records. An agent whose vehicle flies elsewhere
+    talks to its address on ``net``, which the run carries to the vehicle and back."""
 
-    def __init__(self, scn: Scenario, units: range, clock: StepClock, net: MemoryHub,
+    def __init__(self, scn: Scenario, span: Span, clock: StepClock, net: MemoryHub,
                  wire: MemoryCanNetwork, track: Callable[[int], Callable[[TickRecord], None]]):
-        self.units = units
-        nodes = build.vehicles(scn, clock, (RECORDER,), units)
+        self.span = span
+        nodes = build.vehicles(scn, clock, (RECORDER,), span.vehicles)
         self.vehicles = [VehicleLoop(v, net.transport(vehicle_address(k)))
-                         for k, v in zip(units, nodes, strict=True)]
+                         for k, v in zip(span.vehicles, nodes, strict=True)]
         self.agents = [
-            AgentLoop(agent, net.transport(("agent", k)), vehicle_address(k),
+            AgentLoop(agent, net.transport(agent_address(k)), vehicle_address(k),
                       net.transport(swarm_address(k)), HUB, wire.bus(receive=()),
                       FollowClock(clock), track(k))
-            for k, agent in zip(units, build.agents(scn, units), strict=True)
+            for k, agent in zip(span.agents, build.agents(scn, span.agents), strict=True)
         ]  # fmt: skip
         self.dead: set[int] = set()
 
     def poll_vehicles(self) -> None:
-        for k, v in zip(self.units, self.vehicles, strict=True):
+        for k, v in zip(self.span.vehicles, self.vehicles, strict=True):
             if k not in self.dead:
                 v.poll()
 
@@ -114,15 +148,17 @@ class UnitGroup:
     def kill(self, unit: int) -> None:
         """The unit's vehicle stops (a dead SITL): no more datagrams, none taken."""
         self.dead.add(unit)
-        self.vehicles[unit - self.units.start].close()
+        if unit in self.span.vehicles:
+            self.vehicles[unit - self.span.vehicles.start].close()
 
-    def rejections(self) -> tuple[list[dict[str, int]], list[dict[str, int]]]:
-        """(each vehicle's, each agent's) refusals so far, in unit order."""
-        return ([v.node.endpoint.rejections() for v in self.vehicles],
-                [a.rejections() for a in self.agents])
+    def rejections(self) -> tuple[dict[int, dict[str, int]], dict[int, dict[str, int]]]:
+        """(each vehicle's, each agent's) refusals so far, by unit."""
+        return ({k: v.node.endpoint.rejections() for k, v in zip(self.span.vehicles, self.vehicles,
+                                                                   strict=True)},
+                {k: a.rejections() for k, a in zip(self.span.agents, self.agents, strict=True)})
 
     def close(self) -> None:
-        for k, v in zip(self.units, self.vehicles, strict=True):
+        for k, v in zip(self.span.vehicles, self.vehicles, strict=True):
             if k not in self.dead:
                 v.close()
         for a in self.agents:
@@ -130,10 +166,17 @@ class UnitGroup:
 
 
 @dataclass
-class StepOut:
-    """What left a worker's units in one step for the rest of the run, each in send order."""
+class Flown:
+    """What a worker's vehicles sent in a flight, each in send order, as (datagram, unit)."""
 
-    to_recorder: list[tuple[bytes, int]]  # (datagram, unit): its vehicles' streams
+    streams: list[tuple[bytes, int]]  # to the recorder
+    to_agents: list[tuple[bytes, int]]  # to agents in the run's process
+
+
+@dataclass
+class StepOut:
+    """What left a worker's agents in one step for the rest of the run, each in send order."""
+
     setpoints: list[bytes]  # what its agents sent their vehicles
     tracks: list[tuple[int, TickRecord]]
     to_hub: list[tuple[bytes, int]]  # (datagram, unit)
@@ -167,88 +210,89 @@ def recv(conn: Connection) -> Any:
 class ServedUnits:
     """A worker's side: its units and what they sent, between the run's messages."""
 
-    def __init__(self, scn: Scenario, units: range):
-        self.units = units
+    def __init__(self, scn: Scenario, span: Span):
+        self.span = span
         self.setpoints: list[bytes] = []
         self.tracks: list[tuple[int, TickRecord]] = []
         self.clock = StepClock()
         net = MemoryHub(tap=self._tap)
         wire = MemoryCanNetwork()
-        self.group = UnitGroup(scn, units, self.clock, net, wire, self._track)
+        self.group = UnitGroup(scn, span, self.clock, net, wire, self._track)
         self.recorder, self.hub = net.transport(RECORDER), net.transport(HUB)
         self.radio = wire.bus()  # every frame its agents send
-        self.streams: list[tuple[bytes, int]] = []  # the vehicles' to the recorder, this step
-        #: each vehicle's refusals before a flight ahead whose tick has not come (the run may
+        #: the agents in the run's process whose vehicles fly here: their addresses here
+        self.remote_agents = {k: net.transport(agent_address(k))
+                              for k in span.vehicles if k not in span.agents}
+        self._remote_addresses = {agent_address(k) for k in self.remote_agents}
+        #: each vehicle's refusals before the flight ahead whose tick has not come (the run may
         #: stop first: then that flight never happened); a vehicle killed after one keeps them
-        self.ahead: list[dict[str, int]] | None = None
+        self.ahead: dict[int, dict[str, int]] = {}
         self.frozen: dict[int, dict[str, int]] = {}
 
     def _tap(self, data: bytes, src: Address, dst: Address) -> None:
-        if to_vehicle(dst):
+        """What its agents send their vehicles, for the tlog; the run's agents' the run has."""
+        if to_vehicle(dst) and src not in self._remote_addresses:
             self.setpoints.append(bytes(data))
 
     def _track(self, k: int) -> Callable[[TickRecord], None]:
         return lambda record: self.tracks.append((k, record))
 
-    def fly(self, t_s: float) -> None:
-        """The vehicles fly to ``t_s`` ahead of the agents' tick there: while the run serves its
-        recorder, radios and hub, which nothing of the flight depends on."""
-        self.ahead = [v.node.endpoint.rejections() for v in self.group.vehicles]
+    def fly(self, t_s: float, to_vehicles: list[tuple[bytes, int]]) -> Flown:
+        """The vehicles fly to ``t_s`` ahead of the agents' tick there, with what the run's
+        agents sent them: while the run serves its recorder, radios and hub, which nothing of
+        the flight depends on."""
+        self.ahead = self.group.rejections()[0]
+        for data, k in to_vehicles:
+            self.remote_agents[k].send(data, vehicle_address(k))
         self.clock.advance_to(t_s)
         self.group.poll_vehicles()
-        self.streams += ((d, src[1]) for d, src in self.recorder.drain(DRAIN_ALL))
+        to_agents = [(d, k) for k, tr in self.remote_agents.items() for d, _ in tr.drain(DRAIN_ALL)]
+        return Flown(plain((d, src[1]) for d, src in self.recorder.drain(DRAIN_ALL)),
+                     plain(to_agents))
 
-    def tick(self, t_s: float, relayed: list[tuple[bytes, int]], kills: list[int]) -> StepOut:
-        """The step at ``t_s``: its kills, the vehicles' flight unless it came ahead, the hub's
-        relays of the step before, the agents' tick; what left the units."""
-        flown = self.clock.now_s() >= t_s
-        for k in kills:  # killed before this step's flight: it must not have flown
-            if flown and self.ahead is not None:
-                self.frozen[k] = self.ahead[k - self.units.start]
-                self.streams = [(d, j) for d, j in self.streams if j != k]
-                self.group.agents[k - self.units.start].vehicle.drain(DRAIN_ALL)
+    def tick(self, relayed: list[tuple[bytes, int]], kills: list[int]) -> StepOut:
+        """The step its vehicles flew ahead into: the units killed since (that flight never
+        happened for them: the run drops what they sent in it), the hub's relays of the step
+        before, the agents' tick; what left the agents."""
+        for k in kills:
+            if k in self.span.vehicles:
+                self.frozen[k] = self.ahead[k]
+            if k in self.span.agents:
+                self.group.agents[k - self.span.agents.start].vehicle.drain(DRAIN_ALL)
             self.group.kill(k)
-        if not flown:
-            self.fly(t_s)
-        self.ahead = None
+        self.ahead = {}
         wrapped: dict[int, Datagram] = {}  # one Datagram per relayed datagram: parsed once
         for data, k in relayed:
             self.hub.send(wrapped.setdefault(id(data), Datagram(data)), swarm_address(k))
         self.group.poll_agents()
-        return self.out()
-
-    def out(self) -> StepOut:
         frames = []
         while (m := self.radio.recv(0.0)) is not None:
             frames.append(m)
-        o = StepOut(plain(self.streams), self.setpoints, self.tracks,
-                    plain((d, src[1]) for d, src in self.hub.drain(DRAIN_ALL)), frames)
-        self.streams, self.setpoints, self.tracks = [], [], []
-        return o
+        out = StepOut(self.setpoints, self.tracks,
+                      plain((d, src[1]) for d, src in self.hub.drain(DRAIN_ALL)), frames)
+        self.setpoints, self.tracks = [], []
+        return out
 
-    def rejections(self) -> tuple[list[dict[str, int]], list[dict[str, int]]]:
+    def rejections(self) -> tuple[dict[int, dict[str, int]], dict[int, dict[str, int]]]:
         vehicles, agents = self.group.rejections()
-        if self.ahead is not None:
-            vehicles = self.ahead
-        return [self.frozen.get(k, v) for k, v in zip(self.units, vehicles, strict=True)], agents
+        return {**vehicles, **self.ahead, **self.frozen}, agents
 
     def close(self) -> None:
         self.group.close()
         self.radio.shutdown()
+        for tr in self.remote_agents.values():
+            tr.close()
 
 
-def serve(conn: Connection, scn: Scenario, units: range) -> None:
-    """A worker process: ``units`` of ``scn``, stepped as the run says over ``conn``: ("fly", t),
-    ("tick", t, relayed, kills), None to close (answered with the refusals)."""
+def serve(conn: Connection, scn: Scenario, span: Span) -> None:
+    """A worker process: ``span`` of ``scn``, stepped as the run says over ``conn``: ("fly", t,
+    to_vehicles), answered with :class:`Flown`; ("tick", relayed, kills), answered with
+    :class:`StepOut`; None to close, answered with the refusals."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the run's: it scores, then closes us
-    served = ServedUnits(scn, units)
-    served.group.poll_agents()  # t = 0: each agent's first heartbeat makes its vehicle stream
-    conn.send(served.out())
+    served = ServedUnits(scn, span)
+    conn.send(served.tick([], []))  # t = 0: each agent's first heartbeat makes its vehicle stream
     while (msg := recv(conn)) is not None:
-        if msg[0] == "fly":
-            served.fly(msg[1])
-        else:
-            conn.send(served.tick(*msg[1:]))
+        conn.send(served.fly(*msg[1:]) if msg[0] == "fly" else served.tick(*msg[1:]))
     conn.send(served.rejections())
     served.close()
 
@@ -258,30 +302,34 @@ class WorkerLostError(Exception):
 
 
 class WorkerUnits:
-    """The run's end of one worker: ``units`` flown in a process of their own, with an address on
-    the run's ``net`` for each of their vehicles and agents (what the recorder and the hub see)."""
+    """The run's end of one worker: a :class:`Span` flown in a process of its own, with an address
+    on the run's ``net`` for each of its vehicles and agents (what the recorder, the hub and the
+    run's agents of its vehicles see)."""
 
-    def __init__(self, scn: Scenario, units: range, net: MemoryHub):
-        self.units = units
+    def __init__(self, scn: Scenario, span: Span, net: MemoryHub):
+        self.span = span
+        self.units = sorted(set(span.vehicles) | set(span.agents))
         ctx = multiprocessing.get_context("spawn")  # no inherited threads or open files
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=serve, args=(child, scn, units), daemon=True,
-                                name=f"swarmlink-units-{units.start + 1}-{units.stop}")
+        self.proc = ctx.Process(target=serve, args=(child, scn, span), daemon=True,
+                                name=f"swarmlink-units-{self.units[0] + 1}-{self.units[-1] + 1}")
         self.proc.start()
         child.close()
         self.vehicles: dict[int, MemoryTransport] = {k: net.transport(vehicle_address(k))
-                                                     for k in units}
+                                                     for k in span.vehicles}
         self.swarm: dict[int, MemoryTransport] = {k: net.transport(swarm_address(k))
-                                                  for k in units}
+                                                  for k in span.agents}
+        #: its vehicles whose agents tick in the run's process: what those send them waits here
+        self.remote = [k for k in span.vehicles if k not in span.agents]
         self.kills: list[int] = []
         self.lost = False
 
     def _lost(self, err: BaseException) -> WorkerLostError:
         self.lost = True
         self.proc.join(1.0)
-        return WorkerLostError(f"the worker of units {self.units.start + 1}-{self.units.stop} "
-                          f"(pid {self.proc.pid}) stopped: {type(err).__name__}, exit code "
-                          f"{self.proc.exitcode}")
+        return WorkerLostError(f"the worker of units {self.units[0] + 1}-{self.units[-1] + 1} "
+                               f"(pid {self.proc.pid}) stopped: {type(err).__name__}, exit code "
+                               f"{self.proc.exitcode}")
 
     def _send(self, msg: tuple) -> None:
         try:
@@ -290,30 +338,34 @@ class WorkerUnits:
             raise self._lost(err) from err
 
     def fly(self, t_s: float) -> None:
-        """Its vehicles fly to ``t_s`` now, ahead of that step."""
-        self._send(("fly", t_s))
+        """Its vehicles fly to ``t_s`` now, ahead of that step, with what the run's agents sent
+        them; what they sent comes with :meth:`receive`."""
+        sent = plain((d, k) for k in self.remote for d, _ in self.vehicles[k].drain(DRAIN_ALL))
+        self._send(("fly", t_s, sent))
 
-    def tick(self, t_s: float) -> None:
-        """The step at ``t_s``, with what the hub relayed to its agents since the last; its
-        answer comes with :meth:`receive`."""
+    def tick(self) -> None:
+        """The step it flew ahead into, with what the hub relayed to its agents since the last
+        and the units killed since; its answer comes with :meth:`receive`."""
         relayed = plain((d, k) for k, tr in self.swarm.items() for d, _ in tr.drain(DRAIN_ALL))
-        self._send(("tick", t_s, relayed, self.kills))
+        self._send(("tick", relayed, self.kills))
         self.kills = []
 
-    def receive(self) -> StepOut:
+    def receive(self) -> Any:
         try:
             return recv(self.conn)
         except (OSError, EOFError) as err:
             raise self._lost(err) from err
 
-    def close(self) -> tuple[list[dict[str, int]], list[dict[str, int]]]:
+    def close(self) -> tuple[dict[int, dict[str, int]], dict[int, dict[str, int]]]:
         """Stop the worker; its vehicles' and agents' refusals (none known if it was lost)."""
-        counts: tuple[list[dict[str, int]], list[dict[str, int]]] = ([], [])
+        counts: tuple[dict[int, dict[str, int]], dict[int, dict[str, int]]] = ({}, {})
         if not self.lost:
             try:
                 self.conn.send(None)
-                if self.conn.poll(CLOSE_WAIT_S):
-                    counts = self.conn.recv()
+                while self.conn.poll(CLOSE_WAIT_S):  # after a flight ahead the run did not use
+                    if not isinstance(answer := self.conn.recv(), Flown):
+                        counts = answer
+                        break
             except (OSError, EOFError) as err:
                 log.warning("%s", self._lost(err))
         self.proc.join(CLOSE_WAIT_S)

@@ -88,7 +88,7 @@ def test_a_run_that_fails_midway_keeps_what_it_wrote_marked_by_error_txt(tmp_pat
     """The failure is injected after the run has written a file (the one stand-in in this file:
     a real mid-run failure of fast mode has no trigger from outside)."""
 
-    def fails(scn, out_dir, progress, warnings):
+    def fails(scn, out_dir, progress, warnings, workers):
         (out_dir / "flight.tlog").write_bytes(b"recorded")
         raise LinkLostError("bus remote:127.0.0.1:1 lost")
 

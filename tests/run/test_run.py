@@ -160,11 +160,13 @@ def test_parquet_tracks_without_pyarrow_are_refused_on_load(
 
 
 def test_fast_mode_is_byte_identical_for_a_seed(tmp_path: Path, small_scenario):
-    # the first 90 s of three units: every part has run (gathering, radio, hub) by then
+    """The first 90 s of three units (every part has run by then: gathering, radio, hub), once in
+    one process and once with each unit in a process of its own (``--workers 3``)."""
     scn = small_scenario(units="3", time_limit_s="90.0")
     run_fast(scn, tmp_path / "a", progress=False)
-    run_fast(scn, tmp_path / "b", progress=False)
-    assert (tmp_path / "a" / "outcome.json").read_bytes() == (tmp_path / "b" / "outcome.json").read_bytes()
+    run_fast(scn, tmp_path / "b", progress=False, workers=3)
+    for name in ("outcome.json", "tracks.csv", "flight.tlog", "can.blf"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     run_fast(scn.with_overrides(seed=2), tmp_path / "c", progress=False)
     assert (tmp_path / "a" / "outcome.json").read_bytes() != (tmp_path / "c" / "outcome.json").read_bytes()
 

@@ -1,5 +1,6 @@
 """fast mode with worker processes (``swarmlink run --workers N``): the same outputs byte for byte
-as one process, a unit killed in a worker as in one process, a worker killed and its units lost."""
+as one process (also where an agent ticks in the run's process and its vehicle flies in a
+worker), a unit killed in a worker as in one process, a worker killed and its units lost."""
 
 import logging
 import os
@@ -9,22 +10,31 @@ from pathlib import Path
 import pytest
 
 from swarmlink.cli import main
+from swarmlink.run import fast
 from swarmlink.run.fast import FastSwarm, run_fast
 from swarmlink.run.recording import Recorder
 from swarmlink.run.scoring import lost_units, outcome
-from swarmlink.run.units import spans
+from swarmlink.run.units import ServedUnits, Span, spans, vehicle_address
 
 OUTPUTS = ("flight.tlog", "can.blf", "tracks.csv", "outcome.json")
+#: 5 units over 2 processes, units 2 and 3 crossing: their agents tick in the run's process, their
+#: vehicles fly in the worker (as a 100-unit run splits them)
+CROSSING = [Span(range(0, 1), range(0, 3)), Span(range(1, 5), range(3, 5))]
 
 
 @pytest.mark.parametrize(("n", "workers"), [(n, w) for n in (1, 2, 3, 5, 12, 34, 100)
                                              for w in (1, 2, 3, 4) if w <= n])
 def test_the_spans_cover_every_unit_once_in_order_and_the_own_is_the_smaller(n, workers):
     got = spans(n, workers)
-    assert len(got) == workers and all(len(s) > 0 for s in got)
-    assert [k for s in got for k in s] == list(range(n))
+    assert len(got) == workers and all(len(s.agents) > 0 for s in got)
+    assert [k for s in got for k in s.agents] == list(range(n))
+    assert [k for s in got for k in s.vehicles] == list(range(n))
+    # a vehicle flies where its agent ticks, or in the first worker for an agent of the run's
+    assert all(set(s.agents) <= set(s.vehicles) for s in got[1:])
+    assert set(got[0].vehicles) <= set(got[0].agents)
+    assert all(k in got[1].vehicles for k in got[0].agents if k not in got[0].vehicles)
     if workers > 1:
-        assert len(got[0]) <= min(len(s) for s in got[1:])
+        assert len(got[0].vehicles) <= min(len(s.vehicles) for s in got[1:])
 
 
 def test_workers_outside_one_to_the_units_are_refused(tmp_path: Path, small_scenario):
@@ -42,13 +52,24 @@ def test_the_cli_says_where_workers_do_not_apply(capsys):
     assert "--workers 13: give 1 to the number of units (12)" in capsys.readouterr().err
 
 
-def test_three_processes_write_what_one_writes_byte_for_byte(tmp_path: Path, small_scenario):
-    """Units 2-5 in two workers: the tlog, CAN log, tracks and outcome are one process's."""
+def test_a_hundred_units_split_with_agents_in_the_run_and_their_vehicles_in_a_worker():
+    own, worker = spans(100, 2)
+    assert len(own.vehicles) < len(own.agents) and own.agents.stop in worker.agents
+    assert set(own.agents) - set(own.vehicles) <= set(worker.vehicles)
+
+
+def test_an_agent_in_the_run_and_its_vehicle_in_a_worker_write_what_one_process_writes(
+    tmp_path: Path, small_scenario, monkeypatch: pytest.MonkeyPatch
+):
+    """The tlog, CAN log, tracks and outcome of 45 sim s: one process's, with units 2-5's vehicles
+    in a worker and the agents of units 2-3 in the run (three processes, one unit each:
+    tests/run/test_run.py's byte identity)."""
     scn = small_scenario(units="5", time_limit_s="45.0")
     run_fast(scn, tmp_path / "one", progress=False)
-    run_fast(scn, tmp_path / "three", progress=False, workers=3)
+    monkeypatch.setattr(fast, "spans", lambda n, workers: CROSSING)
+    run_fast(scn, tmp_path / "two", progress=False, workers=2)
     for name in OUTPUTS:
-        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "three" / name).read_bytes(), name
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
 
 
 def _killed_at(scn, out: Path, workers: int, unit: int, t_kill_s: float, t_end_s: float):
@@ -64,15 +85,21 @@ def _killed_at(scn, out: Path, workers: int, unit: int, t_kill_s: float, t_end_s
     return swarm, rec
 
 
-def test_a_vehicle_killed_in_a_worker_stops_as_in_one_process(tmp_path: Path, small_scenario):
-    scn = small_scenario(units="4")
-    one, rec_one = _killed_at(scn, tmp_path / "one", 1, 3, 20.0, 35.0)
-    two, rec_two = _killed_at(scn, tmp_path / "two", 2, 3, 20.0, 35.0)
-    assert 3 in two.dead and 3 not in two.units.units  # unit 4 flew in the worker
+@pytest.mark.parametrize("unit", [2, 4])
+def test_a_vehicle_killed_in_a_worker_stops_as_in_one_process(
+    tmp_path: Path, small_scenario, monkeypatch: pytest.MonkeyPatch, unit: int
+):
+    """Unit 3's agent ticks in the run's process, unit 5's in the worker; each one's vehicle flies
+    in the worker and had flown the next step when it was killed."""
+    scn = small_scenario(units="5")
+    one, rec_one = _killed_at(scn, tmp_path / "one", 1, unit, 20.0, 30.0)
+    monkeypatch.setattr(fast, "spans", lambda n, workers: CROSSING)
+    two, rec_two = _killed_at(scn, tmp_path / "two", 2, unit, 20.0, 30.0)
+    assert unit in two.dead and unit in two.workers[0].span.vehicles
     assert (tmp_path / "one" / "flight.tlog").read_bytes() == (
         tmp_path / "two" / "flight.tlog").read_bytes()
     assert rec_one.tracks == rec_two.tracks
-    last = rec_two.watch[3].position
+    last = rec_two.watch[unit].position
     assert last is not None and 19000 <= last.time_boot_ms <= 20000  # silent since the kill
     assert one.rejections() == two.rejections()
 
@@ -84,6 +111,7 @@ def test_a_killed_worker_loses_its_units_and_the_run_says_so(
     rec = Recorder(tmp_path, scn)
     swarm = FastSwarm(scn, rec, workers=2)
     (worker,) = swarm.workers
+    assert worker.units == [1, 2]
     while swarm.t_s < 10.0:
         swarm.step()
     os.kill(worker.proc.pid, signal.SIGKILL)
@@ -105,22 +133,19 @@ def test_a_flight_ahead_the_run_never_stepped_into_counts_for_nothing(small_scen
     """A worker flies its vehicles a step ahead; if the run stops first, or kills a vehicle, that
     flight never happened: what the vehicles refused in it is not counted (in this process, the
     worker's side of the pipe on its own)."""
-    from swarmlink.run.units import ServedUnits, vehicle_address
-
-    served = ServedUnits(small_scenario(units="2"), range(2))
+    served = ServedUnits(small_scenario(units="2"), Span(range(2), range(2)))
     try:
-        served.group.poll_agents()
-        served.out()
+        served.tick([], [])  # t = 0
         before = served.rejections()[0]
         served.hub.send(b"\xfd\x09garbled", vehicle_address(1))  # waits for unit 2's vehicle
-        served.fly(0.1)
+        served.fly(0.1, [])
         assert served.group.rejections()[0][1] != before[1]  # the flight refused it ...
         assert served.rejections()[0] == before  # ... and the answer does not count it yet
-        served.tick(0.1, [], [1])  # unit 2 killed before the step: its flight never happened
+        served.tick([], [1])  # unit 2 killed before the step: its flight never happened
         assert served.rejections()[0][1] == before[1]
         served.hub.send(b"\xfd\x09garbled", vehicle_address(0))
-        served.fly(0.2)
-        served.tick(0.2, [], [])  # stepped into: unit 1's refusal counts from here
+        served.fly(0.2, [])
+        served.tick([], [])  # stepped into: unit 1's refusal counts from here
         assert served.rejections()[0][0] != before[0]
     finally:
         served.close()
