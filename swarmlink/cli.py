@@ -151,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--speedup", type=float, default=None, help="override scenario.speedup (sitl)")
     run.add_argument("--workers", type=int, default=1, metavar="N",
                      help="fast: step the units' vehicles and agents in N processes, same outputs "
-                     "byte for byte (default 1; 2 on two cores roughly halves a 100-unit run)")
+                     "byte for byte (default 1; on two cores, 2 cuts the wall by a quarter to a half)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--gcs", action="append", default=[], metavar="udp:HOST:PORT",
                      help="sitl: stream every vehicle to this ground station and route its commands "
