@@ -362,8 +362,10 @@ class WorkerUnits:
         if not self.lost:
             try:
                 self.conn.send(None)
-                while self.conn.poll(CLOSE_WAIT_S):  # after a flight ahead the run did not use
-                    if not isinstance(answer := self.conn.recv(), Flown):
+                # answers the run did not read come first: a flight ahead it did not use, a
+                # tick it stopped waiting for (Ctrl-C)
+                while self.conn.poll(CLOSE_WAIT_S):
+                    if not isinstance(answer := self.conn.recv(), Flown | StepOut):
                         counts = answer
                         break
             except (OSError, EOFError) as err:

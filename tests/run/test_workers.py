@@ -149,3 +149,22 @@ def test_a_flight_ahead_the_run_never_stepped_into_counts_for_nothing(small_scen
         assert served.rejections()[0][0] != before[0]
     finally:
         served.close()
+
+
+def test_a_run_stopped_between_a_tick_and_its_answer_closes_with_the_workers_counts(
+    tmp_path: Path, small_scenario
+):
+    """Ctrl-C can land while the run waits for a worker's tick: that answer is still in the pipe
+    when the run closes, ahead of the worker's refusals."""
+    scn = small_scenario(units="2")
+    rec = Recorder(tmp_path, scn)
+    swarm = FastSwarm(scn, rec, workers=2)
+    for _ in range(5):
+        swarm.step()
+    (worker,) = swarm.workers
+    worker.tick()  # asked, never answered: as if interrupted there
+    swarm.close()
+    rec.close()
+    counts = swarm.rejections()
+    assert set(counts) == {"sitl", "agent"} and all(v == 0 for v in counts["sitl"].values())
+    assert not worker.proc.is_alive() and worker.proc.exitcode == 0
