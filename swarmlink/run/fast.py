@@ -113,8 +113,17 @@ class FastSwarm:
         if to_vehicle(dst):
             self._setpoints.append(data)
 
+    @property
+    def dt_s(self) -> float:
+        """One step: a controller period."""
+        return 1.0 / self.scn.controller.rate_hz
+
+    def goes_on(self) -> bool:
+        """Whether :meth:`run` steps again: time is left and some unit is still flying."""
+        return self.t_s < self.scn.time_limit_s - 1e-9 and not self.rec.done(self.dead)
+
     def step(self) -> None:
-        t_s = self.clock.advance(1.0 / self.scn.controller.rate_hz)
+        t_s = self.clock.advance(self.dt_s)
         if not self._ahead:  # the run had not meant to go on: the flight comes now
             self._to_workers(lambda w: w.fly(t_s))
         self._ahead = False
@@ -166,9 +175,9 @@ class FastSwarm:
 
     def _fly_ahead(self) -> None:
         """The workers' vehicles fly the next step now, while this process serves the radios and
-        the hub, if the run goes on (as :meth:`run` decides it)."""
-        if self.t_s < self.scn.time_limit_s - 1e-9 and not self.rec.done(self.dead):
-            t_next = self.t_s + 1.0 / self.scn.controller.rate_hz  # as StepClock.advance adds
+        the hub, if the run goes on."""
+        if self.goes_on():
+            t_next = self.t_s + self.dt_s  # as StepClock.advance adds
             self._to_workers(lambda w: w.fly(t_next))
             self._ahead = True
 
@@ -213,14 +222,11 @@ class FastSwarm:
         self.hub.close()
 
     def run(self, progress: Callable[[float, int], None] | None = None) -> float:
-        limit = self.scn.time_limit_s
-        while self.t_s < limit - 1e-9:
+        while self.goes_on():
             self.step()
             raise_pending()
             if progress is not None:
                 progress(self.t_s, self.rec.landed_count())
-            if self.rec.done(self.dead):
-                break
         return self.t_s
 
     def rejections(self) -> dict[str, dict[str, int]]:
