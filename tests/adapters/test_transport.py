@@ -78,6 +78,31 @@ def test_memory_tap_sees_every_datagram_with_its_ends() -> None:
     assert seen == [(b"1", "a", "b"), (b"2", "b", "nobody")]
 
 
+def test_send_to_each_is_one_send_per_address_in_order(pair) -> None:
+    a, b = pair
+    assert a.send_to_each(b"x", [b.local_address, b.local_address]) == 2
+    assert a.send(b"y", b.local_address)
+    end = time.monotonic() + 5.0
+    got: list = []
+    while len(got) < 3 and time.monotonic() < end:
+        b.wait(0.1)
+        got += b.drain(10)
+    assert got == [(b"x", a.local_address)] * 2 + [(b"y", a.local_address)]
+    a.close()
+    with pytest.raises(ParameterError):
+        a.send_to_each(b"x", [b.local_address])
+
+
+def test_memory_send_to_each_taps_each_copy_and_counts_a_gone_peer() -> None:
+    seen = []
+    hub = MemoryHub(tap=lambda data, src, dst: seen.append((bytes(data), src, dst)))
+    a, b, c = hub.transport("a"), hub.transport("b"), hub.transport("c")
+    c.close()
+    a.send_to_each(b"1", ["c", "b"])
+    assert seen == [(b"1", "a", "c"), (b"1", "a", "b")]
+    assert hub.undeliverable == 1 and [d for d, _ in b.drain(10)] == [b"1"]
+
+
 def test_drain_takes_what_is_waiting_up_to_its_limit(pair) -> None:
     a, b = pair
     for i in range(5):

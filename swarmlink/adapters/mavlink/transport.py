@@ -82,6 +82,11 @@ class Transport(ABC):
             return False
         return True
 
+    def send_to_each(self, data: bytes, addresses: Sequence[Address]) -> int:
+        """One datagram to each of ``addresses`` in their order (a hub's relay); how many the
+        network took."""
+        return sum(self.send(data, a) for a in addresses)
+
     def drain(self, limit: int) -> list[tuple[bytes, Address]]:
         """Up to ``limit`` datagrams that are waiting now, oldest first (a cap, so that a flood
         cannot starve the loop that reads them)."""
@@ -192,19 +197,28 @@ class MemoryHub:
         return MemoryTransport(self, address)
 
     def _deliver(self, data: bytes, src: Address, dst: Address) -> None:
+        self._deliver_each(data, src, (dst,))
+
+    def _deliver_each(self, data: bytes, src: Address, dsts: Sequence[Address]) -> None:
+        """``data`` to each of ``dsts`` in order, under one lock: a hub relays a datagram to
+        tens of agents, and taking the lock per copy was a twentieth of a 100-unit step."""
         if type(data) is bytes:  # one Datagram for every end it reaches: parsed once
             raw, wrapped = self._last
             if data is not raw:
                 self._last = raw, wrapped = data, Datagram(data)
             data = wrapped
         if self.tap is not None:
-            self.tap(data, src, dst)
+            for dst in dsts:
+                self.tap(data, src, dst)
+        item = (data, src)
         with self._lock:
-            queue = self._queues.get(dst)
-            if queue is None:
-                self.undeliverable += 1
-                return
-            queue.append((data, src))
+            queues = self._queues
+            for dst in dsts:
+                queue = queues.get(dst)
+                if queue is None:
+                    self.undeliverable += 1
+                else:
+                    queue.append(item)
             if self._waiting:
                 self._cond.notify_all()
 
@@ -262,6 +276,13 @@ class MemoryTransport(Transport):
 
     def _send_internal(self, data: bytes, address: Address) -> None:
         self._hub._deliver(data, self._address, address)
+
+    def send_to_each(self, data: bytes, addresses: Sequence[Address]) -> int:
+        if self._closed:
+            raise ParameterError("send on a closed transport")
+        self._hub._deliver_each(data if isinstance(data, bytes) else bytes(data), self._address,
+                                addresses)
+        return len(addresses)  # an in-memory network refuses nothing
 
     def close(self) -> None:
         if not self._closed:

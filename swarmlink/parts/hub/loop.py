@@ -67,15 +67,17 @@ class HubLoop:
                 self.log.warn("foreign", now, f"datagram as unit {sysid} from {addr!r} dropped: "
                               f"unit {sysid} is {bound!r} ({self.foreign} so far)")
                 continue
-            for dst, copy in self.hub.on_datagram(sysid - 1, data, now):
-                if dst in self.addr_of:
-                    self._relay(copy, self.addr_of[dst], now)
+            addr_of = self.addr_of
+            to = [addr_of[dst] for dst in self.hub.on_datagram(sysid - 1, data, now)
+                  if dst in addr_of]
+            if self.batch_s <= 0:
+                self.transport.send_to_each(data, to)
+            else:
+                for addr in to:
+                    self._batch(data, addr, now)
         return self._flush(self.clock.now_s())
 
-    def _relay(self, data: bytes, addr: Address, now_s: float) -> None:
-        if self.batch_s <= 0:
-            self.transport.send(data, addr)
-            return
+    def _batch(self, data: bytes, addr: Address, now_s: float) -> None:
         packets, size = self._batches.get(addr, ([], 0))
         if packets and size + len(data) > BATCH_BYTES:
             self.transport.send(b"".join(packets), addr)

@@ -102,8 +102,8 @@ class SwarmHub:
             z[ok] = self.cfg.frame.to_complex(self.lat_lon[ok, 0], self.lat_lon[ok, 1])
         return z
 
-    def on_datagram(self, src: int, data: bytes, now_s: float) -> list[tuple[int, bytes]]:
-        """A datagram from unit ``src``'s agent; returns the copies to deliver, one per peer reached."""
+    def on_datagram(self, src: int, data: bytes, now_s: float) -> list[int]:
+        """A datagram from unit ``src``'s agent; returns the peers it reaches, in unit order."""
         if not 0 <= src < self.cfg.n_units:
             raise ParameterError(f"hub: source unit {src!r} is not in 0..{self.cfg.n_units - 1}")
         msgs = self.parsers[src].feed(data)
@@ -123,7 +123,7 @@ class SwarmHub:
         miss[src] = False
         self.delivered[src] += ok
         self.dropped[src] += miss
-        return [(dst, data) for dst in np.flatnonzero(ok).tolist()]
+        return np.flatnonzero(ok).tolist()
 
     def counters(self, unknown_datagrams: int = 0, foreign_datagrams: int = 0) -> HubCounters:
         return HubCounters(self.delivered.copy(), self.dropped.copy(), unknown_datagrams,

@@ -18,8 +18,8 @@ def test_hub_relays_only_over_links_the_medium_delivered(position_datagram, rssi
     assert hub.on_datagram(0, pkt, 0.0) == []  # no RSSI verdict yet: no link
     hub.on_can(rssi_frame(1, 2, True), 1.0)
     hub.on_can(rssi_frame(1, 3, False), 1.0)
-    assert [d for d, _ in hub.on_datagram(0, pkt, 1.5)] == [1]
-    assert [d for d, _ in hub.on_datagram(0, pkt, 5.0)] == []  # the verdict is older than 3 s
+    assert hub.on_datagram(0, pkt, 1.5) == [1]
+    assert hub.on_datagram(0, pkt, 5.0) == []  # the verdict is older than 3 s
     assert hub.delivered[0, 1] == 1 and hub.dropped[0, 2] == 3 and hub.dropped[0, 1] == 2
     hub.on_can(encode("RADIO_POSITION", 1, x_m=0.0, y_m=0.0, z_m=0.0), 1.0)  # other frames: ignored
     hub.on_can(Message(arbitration_id=0x1FFFFFFF, data=b"\x00" * 3, is_extended_id=True), 1.0)
