@@ -37,8 +37,10 @@ from swarmlink.run.sitl import run_sitl
 
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """The default run, on two processes: its outputs are one process's byte for byte (a slow
+    test compares them), and the suite's longest setup takes a third less wall on 2 cores."""
     out = tmp_path_factory.mktemp("default-fast")
-    return out, run_fast(scenario.default(), out, progress=False)
+    return out, run_fast(scenario.default(), out, progress=False, workers=2)
 
 
 def test_default_scenario_lands_every_unit_inside_and_apart(default_run):
@@ -326,15 +328,15 @@ def test_sigkill_of_the_orchestrator_takes_its_children_with_it(tmp_path: Path):
 
 
 @pytest.mark.slow
-def test_the_default_run_with_two_workers_writes_the_same_four_files(default_run, tmp_path: Path):
-    """``swarmlink run --workers 2``, a whole flight to the last touchdown: the worker's flight
-    ahead must stop with the run, and every output is one process's, byte for byte."""
+def test_the_default_run_in_one_process_writes_what_two_workers_wrote(default_run, tmp_path: Path):
+    """``swarmlink run`` in one process against the fixture's ``--workers 2``, a whole flight to
+    the last touchdown: the worker's flight ahead must stop with the run, and every output is one
+    process's, byte for byte."""
     out, _ = default_run
-    cmd = [sys.executable, "-m", "swarmlink", "run", "--workers", "2", "--out",
-           str(tmp_path / "two"), "--quiet"]
+    cmd = [sys.executable, "-m", "swarmlink", "run", "--out", str(tmp_path / "one"), "--quiet"]
     assert subprocess.run(cmd, capture_output=True, text=True).returncode == 0
     for name in ("flight.tlog", "can.blf", "tracks.csv", "outcome.json"):
-        assert (out / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+        assert (out / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
 
 
 @pytest.mark.slow

@@ -15,9 +15,11 @@ from swarmlink.adapters.mavlink.messages import MAV_CMD_SIM_STEP
 from swarmlink.adapters.mavlink.transport import UdpTransport
 
 DEFAULT = (Path(scenario.__file__).parent.parent / "data" / "default_scenario.toml").read_text()
-#: 2 units released 300 m west at 40 m: down within about a minute of sim time
+#: 2 units released 300 m west at 40 m: down within about a minute of sim time, at 5 sim s per
+#: wall second (two units keep up; the forger's 2 s of SIM_STEPs fall well inside the flight)
 QUICK = (DEFAULT.replace("units = 12", "units = 2").replace("alt_m = 260.0", "alt_m = 40.0")
-         .replace("release_center_m = [-800.0, 0.0]", "release_center_m = [-300.0, 0.0]"))
+         .replace("release_center_m = [-800.0, 0.0]", "release_center_m = [-300.0, 0.0]")
+         .replace("speedup = 3.0", "speedup = 5.0"))
 
 
 def _udp_ports(pid: int) -> list[int]:
@@ -77,3 +79,4 @@ def test_a_foreign_sim_step_during_a_sitl_run_is_refused_and_nobody_is_lost(tmp_
     assert m["units_lost"] == 0 and m["units_deployed"] == 2
     assert m["duration_s"] < 1000.0  # nobody jumped to t = 3000 s
     assert result["rejected"]["sitl"]["sim_step_foreign"] >= 2, result["rejected"]
+    assert result["sitl"]["speedup"] == 5.0
