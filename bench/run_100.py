@@ -9,12 +9,16 @@ one (default: ``swarm_100_local.toml`` beside this script, the default's laws an
 1.2 km² area with a 300 m range). Printed for each: the wall time, the cost per unit and simulated
 second, and the outcome's verdicts (a fast run that flew badly is no result); then the 100-unit
 run's wall against the 5 min target and its cost per unit against the default's (target ≤ 1.5).
+Beside each wall, the CPU time the VM's host took from this machine's cores meanwhile (Linux's
+steal time, /proc/stat): one cause of a slow hour on a shared VM; a host that runs the cores
+slower shows nothing there.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -26,14 +30,28 @@ WALL_TARGET_S = 300.0
 PER_UNIT_TARGET = 1.5
 
 
+def steal_s() -> float | None:
+    """CPU seconds the hypervisor has run others on this machine's cores since boot (the steal
+    column of /proc/stat's cpu line), or None where there is no /proc/stat."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    except OSError:
+        return None
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else None
+
+
 def fly(scenario: str | None, seed: int, out: Path, workers: int) -> tuple[float, dict]:
     """(wall s, outcome) of one fast run; ``scenario`` None is the embedded default."""
     cmd = [sys.executable, "-m", "swarmlink", "run", *([scenario] if scenario else []),
            "--mode", "fast", "--seed", str(seed), "--workers", str(workers), "--out", str(out),
            "--force", "--quiet"]
-    t0 = time.perf_counter()
+    stolen0, t0 = steal_s(), time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0, json.loads((out / "outcome.json").read_text())
+    wall, stolen1 = time.perf_counter() - t0, steal_s()
+    if stolen0 is not None and stolen1 is not None:
+        print(f"  (the host took {stolen1 - stolen0:.0f} s of the cores' time during these "
+              f"{wall:.0f} s: {(stolen1 - stolen0) / wall:.0%} of one core)", flush=True)
+    return wall, json.loads((out / "outcome.json").read_text())
 
 
 def report(label: str, wall_s: float, result: dict) -> float:
