@@ -38,7 +38,8 @@ from swarmlink.run.sitl import run_sitl
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     """The default run, on two processes: its outputs are one process's byte for byte (a slow
-    test compares them), and the suite's longest setup takes a third less wall on 2 cores."""
+    test compares them), and the suite's longest setup took a fifth less wall (70 → 54 s in
+    one slow hour on 2 cores)."""
     out = tmp_path_factory.mktemp("default-fast")
     return out, run_fast(scenario.default(), out, progress=False, workers=2)
 
