@@ -375,8 +375,13 @@ class Formation:
 
     @staticmethod
     def _stage2_forces(area: Area, zi: np.ndarray) -> np.ndarray:
-        """F̃_A2 + F_R2 (4.4.5, 4.2.13)."""
+        """F̃_A2 + F_R2 (4.4.5, 4.2.13). Inside γ, F̃_A2 is zero (its factor 1 − n) and F_R2 is
+        the contour kernel: where every point is inside (an agent's own row, most ticks of stage
+        2) only the kernel is computed, the same value without the zero terms' array calls (a
+        quarter of the stage-2 forces' time for one point)."""
         p, n = area.params, area.contour.winding_number(zi)
+        if p.k_R2 > 0 and n.all():
+            return p.k_R2 * forces.contour_kernel(zi, area.contour, 3)
         return (forces.anti_chattering_attraction(zi, area.contour, p.k_A2, p.k_AC, n)
                 + forces.contour_repulsion(zi, area.contour, p.k_R2, n))
 

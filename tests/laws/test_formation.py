@@ -168,3 +168,25 @@ def test_a_units_own_stage_latch_is_the_swarm_wide_rule_for_it():
         own.unit_update_stage(0, z, alt, known, t)
         assert own.stage.tolist() == whole.stage.tolist(), trial
         assert own.switched_by == whole.switched_by and own.frozen == whole.frozen
+
+
+@pytest.mark.parametrize("where", ["inside", "outside", "both"])
+def test_stage2_forces_are_the_two_laws_summed_bit_for_bit(where: str):
+    """Units all inside γ skip F̃_A2's zero terms; the value is the same sum of 4.4.5 and 4.2.13,
+    bit for bit, and with k_R2 = 0 the general sum is taken."""
+    from swarmlink.laws import forces
+
+    def summed(z: np.ndarray, p: FormationParams) -> list[complex]:
+        n = CIRCLE.winding_number(z)
+        return (forces.anti_chattering_attraction(z, CIRCLE, p.k_A2, p.k_AC, n)
+                + forces.contour_repulsion(z, CIRCLE, p.k_R2, n)).tolist()
+
+    rng = np.random.default_rng(7)
+    r = {"inside": (0, 90), "outside": (110, 300), "both": (0, 300)}[where]
+    for p in (P, P.with_(k_R2=0.0), P.with_(k_AC=5.0)):
+        area = Area(CIRCLE, p)
+        z = rng.uniform(*r, 9) * np.exp(2j * np.pi * rng.random(9))
+        assert Formation._stage2_forces(area, z).tolist() == summed(z, p), (where, p)
+        for k in range(z.size):  # one agent's own row, as unit_control asks
+            one = z[k : k + 1]
+            assert Formation._stage2_forces(area, one).tolist() == summed(one, p), (where, p, k)
