@@ -170,23 +170,46 @@ def test_a_units_own_stage_latch_is_the_swarm_wide_rule_for_it():
         assert own.switched_by == whole.switched_by and own.frozen == whole.frozen
 
 
+#: a C (docs/theory.md §6): its centroid lies in the gap, outside, so F̃_A2 aims at the nearest point
+C_SHAPE = Contour.from_points(
+    [[-300, -300], [300, -300], [300, -150], [-150, -150], [-150, 150], [300, 150],
+     [300, 300], [-300, 300]], max_segment_m=5.0,
+)  # fmt: skip
+
+
+def _stage2_summed(contour: Contour, z: np.ndarray, p: FormationParams) -> list[complex]:
+    """F̃_A2 + F_R2 from the two force laws, as the general path sums them."""
+    from swarmlink.laws import forces
+
+    n = contour.winding_number(z)
+    return (forces.anti_chattering_attraction(z, contour, p.k_A2, p.k_AC, n)
+            + forces.contour_repulsion(z, contour, p.k_R2, n)).tolist()
+
+
 @pytest.mark.parametrize("where", ["inside", "outside", "both"])
 def test_stage2_forces_are_the_two_laws_summed_bit_for_bit(where: str):
     """Units all inside γ skip F̃_A2's zero terms; the value is the same sum of 4.4.5 and 4.2.13,
     bit for bit, and with k_R2 = 0 the general sum is taken."""
-    from swarmlink.laws import forces
-
-    def summed(z: np.ndarray, p: FormationParams) -> list[complex]:
-        n = CIRCLE.winding_number(z)
-        return (forces.anti_chattering_attraction(z, CIRCLE, p.k_A2, p.k_AC, n)
-                + forces.contour_repulsion(z, CIRCLE, p.k_R2, n)).tolist()
-
     rng = np.random.default_rng(7)
     r = {"inside": (0, 90), "outside": (110, 300), "both": (0, 300)}[where]
     for p in (P, P.with_(k_R2=0.0), P.with_(k_AC=5.0)):
         area = Area(CIRCLE, p)
         z = rng.uniform(*r, 9) * np.exp(2j * np.pi * rng.random(9))
-        assert Formation._stage2_forces(area, z).tolist() == summed(z, p), (where, p)
+        assert Formation._stage2_forces(area, z).tolist() == _stage2_summed(CIRCLE, z, p), (where, p)
         for k in range(z.size):  # one agent's own row, as unit_control asks
             one = z[k : k + 1]
-            assert Formation._stage2_forces(area, one).tolist() == summed(one, p), (where, p, k)
+            assert Formation._stage2_forces(area, one).tolist() == _stage2_summed(CIRCLE, one, p), (
+                where, p, k)
+
+
+def test_stage2_forces_in_a_non_convex_area_are_the_two_laws_summed_bit_for_bit():
+    """In a C, with its centroid outside: a unit in an arm (inside), one in the gap and one
+    beyond the back (outside), each alone and all three as a row."""
+    z = np.array([-225 + 0j, 100 + 0j, -400 + 0j])
+    assert C_SHAPE.winding_number(z).tolist() == [1, 0, 0]
+    for p in (P, P.with_(k_AC=5.0)):
+        area = Area(C_SHAPE, p)
+        assert Formation._stage2_forces(area, z).tolist() == _stage2_summed(C_SHAPE, z, p)
+        for k in range(z.size):
+            one = z[k : k + 1]
+            assert Formation._stage2_forces(area, one).tolist() == _stage2_summed(C_SHAPE, one, p)
