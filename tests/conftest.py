@@ -24,10 +24,21 @@ DEFAULT_FRAME = scenario.default().origin
 
 # --- scenarios --------------------------------------------------------------------------------------
 def _scenario_text(**subs: str) -> str:
+    """``key=value`` replaces the first ``key = ...`` line; ``table__key`` the first after
+    ``[table]`` (``alt_m`` is both the origin's ground and the units' release altitude, so a bare
+    key that names more than one line is refused rather than replaced in the wrong table)."""
     text = DEFAULT_TOML
     for key, value in subs.items():
-        text, n = re.subn(rf"(?m)^{key} = [^#\n]*", f"{key} = {value} ", text, count=1)
+        table, _, name = key.rpartition("__")
+        line = re.compile(rf"(?m)^{name} = [^#\n]*")
+        if table:
+            start = text.index(f"\n[{table}]")
+        else:
+            assert len(line.findall(text)) == 1, f"{key}: in more than one table; say table__{key}"
+            start = 0
+        rest, n = line.subn(f"{name} = {value} ", text[start:], count=1)
         assert n == 1, key
+        text = text[:start] + rest
     return text
 
 
@@ -42,7 +53,8 @@ def small_scenario() -> Callable[..., scenario.Scenario]:
     """A short run: the default field, 5 units released at 80 m, a freeze at 15 m."""
 
     def make(**subs: str) -> scenario.Scenario:
-        base = {"alt_m": "80.0", "units": "5", "freeze_alt_m": "15.0", "time_limit_s": "400.0"}
+        base = {"units__alt_m": "80.0", "units": "5", "freeze_alt_m": "15.0",
+                "time_limit_s": "400.0"}
         return scenario.loads(_scenario_text(**{**base, **subs}), "small.toml")
 
     return make

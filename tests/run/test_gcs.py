@@ -79,7 +79,7 @@ class Station(threading.Thread):
 @pytest.mark.slow
 def test_a_station_on_the_gcs_port_sees_every_vehicle_and_takes_one(tmp_path: Path, scenario_text):
     scn_file = tmp_path / "small.toml"
-    scn_file.write_text(scenario_text(alt_m="90.0", units="4", freeze_alt_m="15.0",
+    scn_file.write_text(scenario_text(units__alt_m="90.0", units="4", freeze_alt_m="15.0",
                                       speedup="4.0"))
     scn = scenario.load(scn_file)
     centre = scn.contours()[0].centroid

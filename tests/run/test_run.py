@@ -376,7 +376,7 @@ def test_sitl_mode_default_scenario_matches_fast_mode(tmp_path: Path, default_ru
 @pytest.mark.slow
 def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
     scn_file = tmp_path / "small.toml"
-    scn_file.write_text(scenario_text(alt_m="80.0", units="4", freeze_alt_m="15.0", speedup="4.0"))
+    scn_file.write_text(scenario_text(units__alt_m="80.0", units="4", freeze_alt_m="15.0", speedup="4.0"))
     scn = scenario.load(scn_file)
     result = run_sitl(scn, tmp_path / "run", progress=False, kill_at={"sitl-2": 20.0})
     assert [u["lost"] for u in result["units"]] == [False, True, False, False]
@@ -387,9 +387,9 @@ def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
     assert {e["unit"] for e in result["events"] if e.get("process") == "sitl-2"} == {2}
 
 
-#: six units released at 120–195 m (15 m layers), a freeze at 15 m: a short flight (~210 sim s)
+#: six units released at 120–195 m (15 m layers), a freeze at 15 m: a short flight (~220 sim s)
 #: that still crosses stage 1 into the area
-SITL_SHORT = {"units": "6", "freeze_alt_m": "15.0", "speedup": "4.0"}
+SITL_SHORT = {"units": "6", "units__alt_m": "120.0", "freeze_alt_m": "15.0", "speedup": "4.0"}
 
 
 @pytest.mark.slow
@@ -399,7 +399,7 @@ def test_sitl_mode_survives_the_swarm_network_dying(tmp_path: Path, scenario_tex
     peer is heard any more (a dead radio layer ages every link out at the hub), each agent holds
     its reference inside the area, and the swarm lands inside and apart, the loss on record."""
     scn_file = tmp_path / "short.toml"
-    scn_file.write_text(scenario_text(**SITL_SHORT).replace("alt_m = 260.0", "alt_m = 120.0"))
+    scn_file.write_text(scenario_text(**SITL_SHORT))
     scn = scenario.load(scn_file)
     assert scn.units.alt_m == 120.0
     result = run_sitl(scn, tmp_path / "run", progress=False, kill_at={child: 40.0})

@@ -22,7 +22,7 @@ from swarmlink.run.sweep import parse_seeds, parse_set, sweep
 def tiny(tmp_path: Path, scenario_text) -> Path:
     """Two gliders released 40 m up beside the area: a run of about 3 s."""
     f = tmp_path / "tiny.toml"
-    f.write_text(scenario_text(units="2", alt_m="40.0", freeze_alt_m="10.0",
+    f.write_text(scenario_text(units="2", units__alt_m="40.0", freeze_alt_m="10.0",
                                release_center_m="[-150.0, 0.0]", time_limit_s="200.0"))
     return f
 
