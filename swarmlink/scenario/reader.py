@@ -114,7 +114,7 @@ def from_dict(data: dict[str, Any], source: str = "<dict>",
         name=scn.string("name", "default"),
         seed=scn.integer("seed", 1, ge=0),
         mode=Mode(scn.string("mode", Mode.FAST, choices=tuple(Mode))),
-        speedup=scn.number("speedup", 3.0, gt=0),
+        speedup=scn.number("speedup", 2.0, gt=0),
         time_limit_s=scn.number("time_limit_s", 900.0, gt=0),
         start_utc=scn.instant("start_utc", DEFAULT_START_UTC),
         origin=LocalFrame(

@@ -19,7 +19,7 @@ DEFAULT = (Path(scenario.__file__).parent.parent / "data" / "default_scenario.to
 #: wall second (two units keep up; the forger's 2 s of SIM_STEPs fall well inside the flight)
 QUICK = (DEFAULT.replace("units = 12", "units = 2").replace("alt_m = 260.0", "alt_m = 40.0")
          .replace("release_center_m = [-800.0, 0.0]", "release_center_m = [-300.0, 0.0]")
-         .replace("speedup = 3.0", "speedup = 5.0"))
+         .replace("speedup = 2.0", "speedup = 5.0"))
 
 
 def _udp_ports(pid: int) -> list[int]:

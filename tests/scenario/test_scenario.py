@@ -243,7 +243,7 @@ def test_unreadable_file_is_named(tmp_path):
 def test_default_is_the_documented_scenario():
     scn = scenario.default()
     assert scn.source == "<default>" and (scn.name, scn.seed, scn.mode) == ("default", 1, "fast")
-    assert (scn.speedup, scn.time_limit_s) == (3.0, 900.0)
+    assert (scn.speedup, scn.time_limit_s) == (2.0, 900.0)
     assert scn.start_utc.isoformat() == "2026-01-01T00:00:00+00:00"
     assert scn.origin == LocalFrame(-37.80, 144.96, 30.0)
     assert scn.n_units == 12 and len(scn.areas) == 1 and scn.areas[0].weights is None
