@@ -22,8 +22,11 @@ from swarmlink.run.sweep import parse_seeds, parse_set, sweep
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        print(f"swarmlink reproduce: --workers {args.workers}: give 1 or more", file=sys.stderr)
+        return 2
     try:
-        rows = reproduce(Path(args.out), args.only, progress=not args.quiet)
+        rows = reproduce(Path(args.out), args.only, progress=not args.quiet, workers=args.workers)
     except ValueError as err:
         print(f"swarmlink reproduce: {err}", file=sys.stderr)
         return 2
@@ -135,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="run only this run (or name prefix, e.g. fig3 or sec4.5); repeatable",
     )
+    rep.add_argument("--workers", type=int, default=1,
+                     help="processes running the reproductions side by side (default: 1)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
     run = sub.add_parser("run", help="run a scenario (default: the embedded one) and score it")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 import traceback
 from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
 from pathlib import Path
 
 from tqdm import tqdm
@@ -26,24 +28,51 @@ def select(only: Iterable[str] | None) -> list[Run]:
 
 
 def reproduce(
-    out_dir: Path, only: Iterable[str] | None = None, progress: bool = True
+    out_dir: Path, only: Iterable[str] | None = None, progress: bool = True, workers: int = 1
 ) -> list[tuple[Run, Result]]:
-    """Run each selected reproduction into ``out_dir``; a run that raises is reported as differing
-    (with its error) and the others still run."""
+    """Run each selected reproduction into ``out_dir``, on ``workers`` processes (each run seeds
+    its own draws, so the rows do not depend on which process ran them); a run that raises, or
+    whose process died, is reported as differing and the others still run. The report is
+    rewritten, in selection order, each time a run ends."""
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = select(only)
-    done: list[tuple[Run, Result, float]] = []
-    bar = tqdm(runs, desc="reproduce", unit="run", disable=not progress)
-    for r in bar:
+    done: dict[str, tuple[Run, Result, float]] = {}
+    bar = tqdm(total=len(runs), desc="reproduce", unit="run", disable=not progress)
+
+    def record(r: Run, res: Result, secs: float) -> None:
+        done[r.name] = (r, res, secs)
         bar.set_postfix_str(r.name)
-        t0 = time.perf_counter()
-        try:
-            res = r.func(out_dir)
-        except Exception as err:  # one broken run must not hide the others' results
-            res = Result("—", f"error: {err!r}", "—", False, why=traceback.format_exc(limit=3))
-        done.append((r, res, time.perf_counter() - t0))
-        write_report(out_dir, done)
-    return [(r, res) for r, res, _ in done]
+        bar.update()
+        write_report(out_dir, [done[x.name] for x in runs if x.name in done])
+
+    if workers <= 1:
+        for r in runs:
+            record(r, *_timed(r, out_dir))
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(_timed_by_name, r.name, out_dir): r for r in runs}
+            for future in as_completed(futures):
+                try:
+                    res, secs = future.result()
+                except Exception as err:  # its process died (BrokenProcessPool): a row still
+                    res, secs = Result("—", f"error: {err!r}", "—", False, why=repr(err)), 0.0
+                record(futures[future], res, secs)
+    bar.close()
+    return [(r, done[r.name][1]) for r in runs]
+
+
+def _timed(r: Run, out_dir: Path) -> tuple[Result, float]:
+    t0 = time.perf_counter()
+    try:
+        res = r.func(out_dir)
+    except Exception as err:  # one broken run must not hide the others' results
+        res = Result("—", f"error: {err!r}", "—", False, why=traceback.format_exc(limit=3))
+    return res, time.perf_counter() - t0
+
+
+def _timed_by_name(name: str, out_dir: Path) -> tuple[Result, float]:
+    """In a worker process: its own registry, filled by importing the chapter modules."""
+    return _timed(load_runs()[name], out_dir)
 
 
 def _cell(text: str) -> str:

@@ -40,6 +40,8 @@ def test_reproduce_writes_report_and_pictures(tmp_path: Path, capsys):
                 "fig3.17",
                 "--only",
                 "fig3.3",
+                "--workers",
+                "2",
                 "--quiet",
             ]
         )
@@ -51,16 +53,20 @@ def test_reproduce_writes_report_and_pictures(tmp_path: Path, capsys):
     assert (tmp_path / "fig3_17.png").stat().st_size > 10_000
     assert (tmp_path / "fig3_3-3_5.png").stat().st_size > 10_000
     assert "2/2 hold" in capsys.readouterr().out
+    # two processes: the rows stay in the order asked for, whichever ended first
+    assert report.index("### fig3.17 ") < report.index("### fig3.3-3.5 ")
 
 
 def test_unknown_run_is_a_clear_error(tmp_path: Path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--only", "nope", "--quiet"]) == 2
     assert "--only 'nope': no such run" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path), "--workers", "0", "--quiet"]) == 2
+    assert "--workers 0: give 1 or more" in capsys.readouterr().err
 
 
 @pytest.mark.slow
 def test_full_reproduce_lists_every_row(tmp_path: Path):
-    assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+    assert main(["reproduce", "--out", str(tmp_path), "--workers", "2", "--quiet"]) == 0
     report = (tmp_path / "report.md").read_text()
     for name in THESIS_RUNS:
         assert f"### {name} " in report
