@@ -1,9 +1,11 @@
 """The scenario gallery (``scenarios/``) flown in fast mode, seed 1, against what the README promises.
 
-The 100-unit swarm (24–36 min a seed here) is left to ``scripts/gallery.py``: in fast mode it takes
-longer than the whole test budget (README, "Scenario gallery"). The 34-unit ``thesis_34`` (12 min,
-more than the five others together) is checked by ``scripts/thesis34.py`` and the gallery script,
-with its figures in the README.
+Here: the C (non-convex, its centroid outside), the two areas and the two obstacles, the three
+cases a user steps to first off the default field. The L and the strip (the same non-convex and
+narrow-area paths as the C's arms, 12.6 of the five's 42.8 thousand unit-sim-seconds) are left to
+``scripts/gallery.py`` with the 100-unit swarm (24–36 min a seed here) and the 34-unit
+``thesis_34`` (12 min, also ``scripts/thesis34.py``), for the 30 min CI budget; their figures are
+in the README ("Scenario gallery").
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import pytest
 from swarmlink import scenario
 
 GALLERY = Path(__file__).resolve().parents[2] / "scenarios"
-IN_TESTS = ("c_shape", "l_shape", "strip", "two_areas", "two_obstacles")
+IN_TESTS = ("c_shape", "two_areas", "two_obstacles")
+IN_SCRIPT = ("l_shape", "strip", "thesis_34", "swarm_100")
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +42,7 @@ def gallery(tmp_path_factory) -> dict[str, dict]:
 
 def test_the_gallery_holds_every_scenario_the_readme_shows():
     assert sorted(p.stem for p in GALLERY.glob("*.toml")) == sorted(
-        (*IN_TESTS, "thesis_34", "swarm_100"))
+        (*IN_TESTS, *IN_SCRIPT))
     for path in GALLERY.glob("*.toml"):
         assert scenario.load(path).n_units >= 10, path  # each one loads and is a swarm
 

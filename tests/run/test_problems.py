@@ -111,7 +111,7 @@ def test_automatic_weights_keep_every_touchdown_d0_out_of_an_obstacle(tmp_path):
     (as before) unit 7 landed 25 m from the centre, inside it, and the score said 1.0."""
     text = DEFAULT.replace("obstacles = []", "[[obstacles]]\nshape = { a = 4, c = 0, d = 16.667 }"
                            "\ncenter_m = [0, 0]")
-    result = run_fast(scenario.loads(text, "obstacle.toml"), tmp_path, progress=False)
+    result = run_fast(scenario.loads(text, "obstacle.toml"), tmp_path, progress=False, workers=2)
     d0 = 10.0
     nearest = min(abs(complex(u["touchdown"]["x_m"], u["touchdown"]["y_m"])) for u in result["units"])
     assert nearest >= 50.0 + d0, nearest  # measured 75.8 m

@@ -37,9 +37,9 @@ from swarmlink.run.sitl import run_sitl
 
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    """The default run, on two processes: its outputs are one process's byte for byte (a slow
-    test compares them), and the suite's longest setup took a fifth less wall (70 → 54 s in
-    one slow hour on 2 cores)."""
+    """The default run, on two processes: a run's outputs are one process's byte for byte (a slow
+    test below compares them on a whole short flight), and the suite's longest setup took a fifth
+    less wall (70 → 54 s in one slow hour on 2 cores)."""
     out = tmp_path_factory.mktemp("default-fast")
     return out, run_fast(scenario.default(), out, progress=False, workers=2)
 
@@ -329,15 +329,19 @@ def test_sigkill_of_the_orchestrator_takes_its_children_with_it(tmp_path: Path):
 
 
 @pytest.mark.slow
-def test_the_default_run_in_one_process_writes_what_two_workers_wrote(default_run, tmp_path: Path):
-    """``swarmlink run`` in one process against the fixture's ``--workers 2``, a whole flight to
-    the last touchdown: the worker's flight ahead must stop with the run, and every output is one
-    process's, byte for byte."""
-    out, _ = default_run
-    cmd = [sys.executable, "-m", "swarmlink", "run", "--out", str(tmp_path / "one"), "--quiet"]
-    assert subprocess.run(cmd, capture_output=True, text=True).returncode == 0
+def test_a_whole_run_on_two_workers_writes_what_one_process_writes(tmp_path: Path, scenario_text):
+    """``swarmlink run --workers 2`` against one process, a whole flight to the last touchdown
+    (five units from 80 m): the worker's flight ahead must stop with the run, and every output is
+    one process's, byte for byte. The default-run fixture runs on two workers on this account."""
+    scn_file = tmp_path / "small.toml"
+    scn_file.write_text(scenario_text(units__alt_m="80.0", units="5", freeze_alt_m="15.0"))
+    cmd = [sys.executable, "-m", "swarmlink", "run", str(scn_file), "--quiet", "--out"]
+    for out, extra in (("one", []), ("two", ["--workers", "2"])):
+        done = subprocess.run([*cmd, str(tmp_path / out), *extra], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+    assert json.loads((tmp_path / "one" / "outcome.json").read_text())["metrics"]["units_lost"] == 0
     for name in ("flight.tlog", "can.blf", "tracks.csv", "outcome.json"):
-        assert (out / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
 
 
 @pytest.mark.slow
@@ -388,8 +392,9 @@ def test_sitl_mode_survives_a_killed_sitl(tmp_path: Path, scenario_text):
 
 
 #: six units released at 120–195 m (15 m layers), a freeze at 15 m: a short flight (~220 sim s)
-#: that still crosses stage 1 into the area
-SITL_SHORT = {"units": "6", "units__alt_m": "120.0", "freeze_alt_m": "15.0", "speedup": "4.0"}
+#: that still crosses stage 1 into the area; at speedup 6 its processes use about the default
+#: run's share of 2 cores at speedup 2
+SITL_SHORT = {"units": "6", "units__alt_m": "120.0", "freeze_alt_m": "15.0", "speedup": "6.0"}
 
 
 @pytest.mark.slow
