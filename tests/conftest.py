@@ -50,10 +50,12 @@ def scenario_text() -> Callable[..., str]:
 
 @pytest.fixture(scope="session")
 def small_scenario() -> Callable[..., scenario.Scenario]:
-    """A short run: the default field, 5 units released at 80 m, a freeze at 15 m."""
+    """A short run: the default field, 5 units released at 160 m, a freeze at 15 m (about 245
+    sim s; high enough to switch stage by evidence at 71 s, where from 120 m the fallback would
+    switch them first, still 800 m out)."""
 
     def make(**subs: str) -> scenario.Scenario:
-        base = {"units__alt_m": "80.0", "units": "5", "freeze_alt_m": "15.0",
+        base = {"units__alt_m": "160.0", "units": "5", "freeze_alt_m": "15.0",
                 "time_limit_s": "400.0"}
         return scenario.loads(_scenario_text(**{**base, **subs}), "small.toml")
 

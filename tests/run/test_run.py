@@ -220,7 +220,7 @@ def test_the_swarm_network_dies_mid_flight_and_the_formation_still_lands_apart(
     result = outcome(scn, rec, swarm.hub.counters(), duration, lost_units(rec, swarm.dead))
     m = result["metrics"]
     assert m["inside_fraction"] == 1.0 and m["units_lost"] == 0
-    assert m["min_separation_m"] >= scn.controller.d_0_m, m["min_separation_m"]  # measured 34 m
+    assert m["min_separation_m"] >= scn.controller.d_0_m, m["min_separation_m"]  # measured 27.7 m
     lost = [e for e in result["events"] if e["event"] == "network_lost"]
     assert sorted(e["unit"] for e in lost) == [1, 2, 3, 4, 5]
     assert all(40.0 < e["t_s"] <= 40.0 + scn.controller.peer_age_limit_s + 0.5 for e in lost)
@@ -331,10 +331,11 @@ def test_sigkill_of_the_orchestrator_takes_its_children_with_it(tmp_path: Path):
 @pytest.mark.slow
 def test_a_whole_run_on_two_workers_writes_what_one_process_writes(tmp_path: Path, scenario_text):
     """``swarmlink run --workers 2`` against one process, a whole flight to the last touchdown
-    (five units from 80 m): the worker's flight ahead must stop with the run, and every output is
-    one process's, byte for byte. The default-run fixture runs on two workers on this account."""
+    (five units from 160 m, through the stage switch by evidence): the worker's flight ahead must
+    stop with the run, and every output is one process's, byte for byte. The default-run fixture
+    runs on two workers on this account."""
     scn_file = tmp_path / "small.toml"
-    scn_file.write_text(scenario_text(units__alt_m="80.0", units="5", freeze_alt_m="15.0"))
+    scn_file.write_text(scenario_text(units__alt_m="160.0", units="5", freeze_alt_m="15.0"))
     cmd = [sys.executable, "-m", "swarmlink", "run", str(scn_file), "--quiet", "--out"]
     for out, extra in (("one", []), ("two", ["--workers", "2"])):
         done = subprocess.run([*cmd, str(tmp_path / out), *extra], capture_output=True, text=True)
