@@ -51,8 +51,8 @@ def scenario_text() -> Callable[..., str]:
 @pytest.fixture(scope="session")
 def small_scenario() -> Callable[..., scenario.Scenario]:
     """A short run: the default field, 5 units released at 160 m, a freeze at 15 m (about 245
-    sim s; high enough to switch stage by evidence at 71 s, where from 120 m the fallback would
-    switch them first, still 800 m out)."""
+    sim s; high enough to switch stage by evidence, inside the area at 71 s: from 120 m the
+    fallback switches them first, at the area's edge, and from 80 m some 250 m short of it)."""
 
     def make(**subs: str) -> scenario.Scenario:
         base = {"units__alt_m": "160.0", "units": "5", "freeze_alt_m": "15.0",
