@@ -32,7 +32,7 @@ def reproduce(
 ) -> list[tuple[Run, Result]]:
     """Run each selected reproduction into ``out_dir``, on ``workers`` processes (each run seeds
     its own draws, so the rows do not depend on which process ran them); a run that raises, or
-    whose process died, is reported as differing and the others still run. The report is
+    whose process died or could not run it, is reported as differing and the others still run. The report is
     rewritten, in selection order, each time a run ends."""
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = select(only)
@@ -54,8 +54,8 @@ def reproduce(
             for future in as_completed(futures):
                 try:
                     res, secs = future.result()
-                except Exception as err:  # its process died (BrokenProcessPool): a row still
-                    res, secs = Result("—", f"error: {err!r}", "—", False, why=repr(err)), 0.0
+                except Exception as err:  # its process died or could not run it: a row still
+                    res, secs = _error_row(err, repr(err)), 0.0
                 record(futures[future], res, secs)
     bar.close()
     return [(r, done[r.name][1]) for r in runs]
@@ -66,8 +66,12 @@ def _timed(r: Run, out_dir: Path) -> tuple[Result, float]:
     try:
         res = r.func(out_dir)
     except Exception as err:  # one broken run must not hide the others' results
-        res = Result("—", f"error: {err!r}", "—", False, why=traceback.format_exc(limit=3))
+        res = _error_row(err, traceback.format_exc(limit=3))
     return res, time.perf_counter() - t0
+
+
+def _error_row(err: Exception, why: str) -> Result:
+    return Result("—", f"error: {err!r}", "—", False, why=why)
 
 
 def _timed_by_name(name: str, out_dir: Path) -> tuple[Result, float]:

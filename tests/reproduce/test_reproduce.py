@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 from swarmlink.cli import main
-from swarmlink.reproduce import load_runs
+from swarmlink.reproduce import REGISTRY, Result, Run, load_runs
+from swarmlink.reproduce.report import reproduce
 
 THESIS_RUNS = [
     "fig3.3-3.5",
@@ -55,6 +56,19 @@ def test_reproduce_writes_report_and_pictures(tmp_path: Path, capsys):
     assert "2/2 hold" in capsys.readouterr().out
     # two processes: the rows stay in the order asked for, whichever ended first
     assert report.index("### fig3.17 ") < report.index("### fig3.3-3.5 ")
+
+
+def test_a_row_its_worker_cannot_run_differs_and_the_others_still_hold(tmp_path: Path):
+    """A run registered only in this process: the spawned worker's registry lacks it, so its
+    worker fails outside the run itself, and the report still gets that row, differing."""
+    REGISTRY["zz-here-only"] = Run("zz-here-only", "only here", lambda out: Result("", "", "", True))
+    try:
+        rows = reproduce(tmp_path, ["fig3.15", "zz-here-only"], progress=False, workers=2)
+    finally:
+        del REGISTRY["zz-here-only"]
+    (_, held), (_, lost) = rows
+    assert held.holds and not lost.holds and "KeyError" in lost.measured
+    assert "| only here |" in (tmp_path / "report.md").read_text()
 
 
 def test_unknown_run_is_a_clear_error(tmp_path: Path, capsys):
