@@ -34,7 +34,8 @@ def _scenario_text(**subs: str) -> str:
         if table:
             start = text.index(f"\n[{table}]")
         else:
-            assert len(line.findall(text)) == 1, f"{key}: in more than one table; say table__{key}"
+            found = len(line.findall(text))
+            assert found == 1, f"{key}: {found} lines; in more than one table, say table__{key}"
             start = 0
         rest, n = line.subn(f"{name} = {value} ", text[start:], count=1)
         assert n == 1, key
