@@ -87,26 +87,22 @@ class Span(NamedTuple):
 
 
 def spans(n: int, workers: int) -> list[Span]:
-    """``n`` units over ``workers`` processes, the first the run's own, in contiguous spans.
-
-    A step has two phases (docs/architecture.md §4): the agents tick everywhere; then the run
-    serves its recorder, radios and hub while the workers fly their vehicles ahead. So the run
-    flies the fewest vehicles, enough that the workers' flight lasts about as long as its serving
-    (:func:`serve_units`), and ticks as many agents as keep it as busy as a worker in the first
-    phase; the agents of units whose vehicles fly in the first worker talk to them through the
-    pipe. Where the serving is short (few units), both spans are one, as balanced on the whole."""
+    """``n`` units over ``workers`` processes, the first the run's own, in contiguous spans: of
+    every split whose run flies no more vehicles than a worker, the one whose step
+    :func:`step_units` models shortest (the first found of equals). The agents of units whose
+    vehicles fly in the first worker talk to them through the pipe."""
     if workers == 1:
         return [Span(range(n), range(n))]
-    v, a, rest = VEHICLE_SHARE, AGENT_SHARE, workers - 1
-    a_worker = a * WORKER_AGENT_COST  # a worker's agent also costs its relays through the pipe
-    s = serve_units(n)
-    own_v = max(0.0, n - s / v * rest)  # the workers' vehicles fly as long as the run serves
-    # as busy as a worker while the agents tick
-    own_a = (n * a_worker / rest - own_v * v) / (a + a_worker / rest)
-    if own_v >= own_a:  # a short serving: one span, its vehicles and agents as busy as a worker's
-        own_v = own_a = n * a / (rest * (v + a) + a)
-    xa = max(1, min(n - rest, int(own_a + 0.5)))
-    xv = max(0, min(xa, int(own_v + 0.5)))
+    rest = workers - 1
+    best: tuple[float, int, int] | None = None
+    for xa in range(1, n - rest + 1):
+        size, extra = divmod(n - xa, rest)
+        for xv in range(min(xa, size) + 1):
+            cost = step_units(n, xv, xa, rest)
+            if best is None or cost < best[0] - 1e-9:
+                best = (cost, xv, xa)
+    assert best is not None
+    _, xv, xa = best
     size, extra = divmod(n - xa, rest)
     bounds = [0, xa]
     for w in range(rest):
@@ -114,6 +110,26 @@ def spans(n: int, workers: int) -> list[Span]:
     agents = [range(lo, hi) for lo, hi in itertools.pairwise(bounds)]
     vehicles = [range(xv), range(xv, bounds[2]), *agents[2:]]
     return [Span(vs, ag) for vs, ag in zip(vehicles, agents, strict=True)]
+
+
+def step_units(n: int, xv: int, xa: int, rest: int) -> float:
+    """A fast step's wall, in units' worth of work, with the run flying ``xv`` vehicles and
+    ticking ``xa`` agents and ``rest`` workers the others (docs/architecture.md §4). Each worker
+    flies ahead while the run serves (:func:`serve_units`); the run then flies its own vehicles
+    and waits for the workers' flight before its agents tick, while each worker ticks its own as
+    soon as its flight is done and the step has begun:
+
+        run:      max(serving + own flight, the workers' flight) + own agents
+        worker w: max(its flight, serving) + its agents
+
+    and the step lasts the longer. Only the wall time depends on it, never an output."""
+    v, a, s = VEHICLE_SHARE, AGENT_SHARE, serve_units(n)
+    a_worker = a * WORKER_AGENT_COST  # a worker's agent also costs its relays through the pipe
+    size, extra = divmod(n - xa, rest)
+    agents = [size + (w < extra) for w in range(rest)]
+    flights = [(agents[0] + xa - xv) * v, *(k * v for k in agents[1:])]
+    run = max(s + xv * v, max(flights)) + xa * a
+    return max(run, *(max(f, s) + k * a_worker for f, k in zip(flights, agents, strict=True)))
 
 
 class UnitGroup:

@@ -14,7 +14,17 @@ from swarmlink.run import fast
 from swarmlink.run.fast import FastSwarm, run_fast
 from swarmlink.run.recording import Recorder
 from swarmlink.run.scoring import lost_units, outcome
-from swarmlink.run.units import ServedUnits, Span, spans, vehicle_address
+from swarmlink.run.units import (
+    AGENT_SHARE,
+    VEHICLE_SHARE,
+    WORKER_AGENT_COST,
+    ServedUnits,
+    Span,
+    serve_units,
+    spans,
+    step_units,
+    vehicle_address,
+)
 
 OUTPUTS = ("flight.tlog", "can.blf", "tracks.csv", "outcome.json")
 #: 5 units over 2 processes, units 2 and 3 crossing: their agents tick in the run's process, their
@@ -35,6 +45,27 @@ def test_the_spans_cover_every_unit_once_in_order_and_the_own_is_the_smaller(n, 
     assert all(k in got[1].vehicles for k in got[0].agents if k not in got[0].vehicles)
     if workers > 1:
         assert len(got[0].vehicles) <= min(len(s.vehicles) for s in got[1:])
+
+
+def test_the_default_on_two_processes_overlaps_the_runs_serving_with_the_workers_flight():
+    """At 12 units one span each (4 of 12 in the run) kept the run waiting for the worker's
+    flight and agents; the split the step model picks has the run tick more agents than it
+    flies vehicles, and the model puts it below every split that gives the run one span."""
+    own, _ = spans(12, 2)
+    assert len(own.vehicles) < len(own.agents)
+    chosen = step_units(12, len(own.vehicles), len(own.agents), 1)
+    assert all(chosen < step_units(12, k, k, 1) for k in range(1, 7))
+
+
+def test_the_step_model_waits_for_the_slowest_worker_and_the_serving():
+    """A worker's agents wait for the step to begin (the serving), the run's for every flight."""
+    v, a, s = VEHICLE_SHARE, AGENT_SHARE, serve_units(12)
+    # 12 units on 3: the run flies 2 and ticks 4; worker 1 flies 4 (its 2 and the run's 2 more)
+    # and ticks 4, worker 2 flies and ticks 4
+    flight = 6 * v
+    run = max(s + 2 * v, flight) + 4 * a
+    worker = max(flight, s) + 4 * a * WORKER_AGENT_COST
+    assert step_units(12, 2, 4, 2) == pytest.approx(max(run, worker))
 
 
 def test_workers_outside_one_to_the_units_are_refused(tmp_path: Path, small_scenario):
