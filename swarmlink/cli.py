@@ -90,7 +90,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    """Exit 2 when the grid cannot be read (nothing ran), 1 when a run failed, else 0."""
+    """Exit 2 when the grid cannot be read (nothing ran), 1 when a run failed, else 0 (runs
+    whose swarm failed are scored runs, as ``swarmlink run`` exits 0 on them: their problems are
+    printed and in results.csv)."""
     try:
         res = sweep(Path(args.file) if args.file else None, parse_seeds(args.seeds),
                     [parse_set(s) for s in args.set], Path(args.out), args.workers,
@@ -99,10 +101,13 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"swarmlink sweep: {err}", file=sys.stderr)
         return 2
     print(f"swarmlink sweep: {len(res.rows)} runs ({res.ran} run now, {res.skipped} already "
-          f"there, {res.failed} failed) -> {' '.join(str(f) for f in res.files)}")
+          f"there, {res.failed} failed, {res.with_problems} with problems) -> "
+          f"{' '.join(str(f) for f in res.files)}")
     for r in res.rows:
-        if r["status"] != "ok":
+        if r["status"] == "error":
             print(f"  FAILED {r['run']}: {r['error']}", file=sys.stderr)
+        elif r["status"] == "problems":
+            print(f"  PROBLEMS {r['run']}: {r['problems']}")
     return 1 if res.failed else 0
 
 

@@ -7,10 +7,13 @@
   before anything runs: a wrong key or value stops the sweep with the reader's message.
 * Each run is a fast-mode run in ``DIR/runs/ID`` (its folder is published whole, so an outcome
   there means a finished run). Runs whose outcome exists are skipped: a sweep resumes.
-* A run that fails is a row with ``status = error`` and the reason; the others go on.
+* A run that fails is a row with ``status = error`` and the reason; the others go on. A run
+  whose outcome lists problems (units lost or outside, separation, no stage switch, ...) is a
+  row with ``status = problems`` and their kinds: it ran, but the swarm failed there.
 * ``DIR/results.csv`` (and ``results.parquet`` with the ``parquet`` extra) has one row per run:
-  the swept keys, the seed, ``status``, ``error``, ``run``, then every metric under
-  ``outcome.json``'s names. ``DIR/summary.png`` shows each metric's distribution per swept value.
+  the swept keys, the seed, ``status``, ``error``, ``problems``, ``run``, then every metric under
+  ``outcome.json``'s names. ``DIR/summary.png`` shows each metric's distribution per swept value,
+  over every run that was scored.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from swarmlink.scenario import Mode, Scenario, from_dict
 from swarmlink.scenario.reader import default_text, parse_toml, read_text
 from swarmlink.scenario.schema import DEFAULT_SOURCE
 
-FIXED_COLUMNS = ("seed", "status", "error", "run")
+FIXED_COLUMNS = ("seed", "status", "error", "problems", "run")
 
 
 @dataclass(frozen=True)
@@ -147,26 +150,35 @@ def plan(src: Source, seeds: Sequence[int], sets: Sequence[tuple[str, list[Any]]
 
 def run_job(src: Source, job: Job, out_dir: str) -> dict[str, Any]:
     """One run (on a worker): its row of results.csv, ``status = error`` if it failed."""
-    row = _row(job)
     try:
         result = run(src.scenario(job.values, job.seed), Path(out_dir) / job.run_id,
                      progress=False, force=True)
     except Exception as err:  # the row says why; the other runs go on
-        return {**row, "status": "error", "error": f"{type(err).__name__}: {err}"}
-    return {**row, **result["metrics"]}
+        return {**_row(job), "status": "error", "error": f"{type(err).__name__}: {err}"}
+    return scored_row(job, result)
 
 
 def _row(job: Job) -> dict[str, Any]:
-    return {**dict(job.values), "seed": job.seed, "status": "ok", "error": "", "run": job.run_id}
+    return {**dict(job.values), "seed": job.seed, "status": "ok", "error": "", "problems": "",
+            "run": job.run_id}
+
+
+def scored_row(job: Job, result: dict[str, Any]) -> dict[str, Any]:
+    """The row of a run that was scored: ``status = problems`` and their kinds with counts
+    (``landed_outside:3;time_limit:1``) where its outcome lists any, an empty list being the
+    only success."""
+    found = ";".join(f"{p['problem']}:{p['count']}" for p in result["problems"])
+    return {**_row(job), "status": "problems" if found else "ok", "problems": found,
+            **result["metrics"]}
 
 
 def _finished(job: Job, out: Path) -> dict[str, Any] | None:
     """The row of a run already in ``out/runs``, None if it has no readable outcome."""
     try:
-        metrics = json.loads((out / "runs" / job.run_id / "outcome.json").read_text())["metrics"]
+        result = json.loads((out / "runs" / job.run_id / "outcome.json").read_text())
+        return scored_row(job, result)
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return {**_row(job), **metrics}
 
 
 @dataclass
@@ -176,6 +188,7 @@ class SweepResult:
     ran: int = 0
     skipped: int = 0
     failed: int = 0
+    with_problems: int = 0
     files: list[Path] = field(default_factory=list)
 
 
@@ -198,7 +211,8 @@ def sweep(file: Path | None, seeds: Sequence[int], sets: Sequence[tuple[str, lis
     if todo:
         _dispatch(src, todo, out, workers, scheduler, progress, rows, res)
     res.rows = [rows[j.run_id] for j in jobs if j.run_id in rows]
-    res.failed = sum(r["status"] != "ok" for r in res.rows)
+    res.failed = sum(r["status"] == "error" for r in res.rows)
+    res.with_problems = sum(r["status"] == "problems" for r in res.rows)
     res.files = write_results(out, res.rows, res.keys)
     return res
 
@@ -259,8 +273,10 @@ def write_results(out: Path, rows: list[dict[str, Any]], keys: list[str]) -> lis
 
 def summary_png(path: Path, rows: list[dict[str, Any]], keys: list[str],
                 metrics: list[str]) -> Path:
-    """Each numeric metric's values over the seeds, one box per combination of swept values."""
-    ok = [r for r in rows if r["status"] == "ok"]
+    """Each numeric metric's values over the seeds, one box per combination of swept values,
+    over every scored run: those with problems too, or a sweep would hide where the swarm failed."""
+    ok = [r for r in rows if r["status"] != "error"]
+    bad = sum(r["status"] == "problems" for r in ok)
     def is_number(v: Any) -> bool:
         return isinstance(v, int | float) and not isinstance(v, bool)
 
@@ -274,7 +290,8 @@ def summary_png(path: Path, rows: list[dict[str, Any]], keys: list[str],
     cols = 3
     nrows = max(1, math.ceil(len(numeric) / cols))
     fig = Figure(figsize=(4 * cols, 2.6 * nrows + 0.6), layout="constrained")
-    fig.suptitle(f"{len(ok)} runs of {len(rows)} ok; each box: the seeds of one setting")
+    fig.suptitle(f"{len(ok)} runs of {len(rows)} scored, {bad} of them with problems; each box: "
+                 "the seeds of one setting")
     for i, m in enumerate(numeric):
         ax = fig.add_subplot(nrows, cols, i + 1)
         data = [[r[m] for r in g if r.get(m) is not None] for g in groups.values()]

@@ -1,6 +1,6 @@
 """``swarmlink sweep`` on dask.distributed: an embedded LocalCluster, and a real ``dask scheduler``
 and ``dask worker`` on 127.0.0.1; one row per run, a rerun skips what is done, a bad key stops the
-sweep before anything runs, a failed run is a row that says why."""
+sweep before anything runs, a run whose swarm failed is a row that says so."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from swarmlink.cli import main
 from swarmlink.errors import ScenarioError
 from swarmlink.run.sweep import parse_seeds, parse_set, sweep
 
@@ -49,7 +50,8 @@ def test_a_sweep_on_the_embedded_cluster_has_one_row_per_run_and_resumes(tiny, t
     assert (res.ran, res.skipped, res.failed) == (2, 0, 0)
     rows = _rows(out / "results.csv")
     assert [(r["units.alt_m"], r["seed"]) for r in rows] == [("40", "1"), ("60", "1")]
-    assert all(r["status"] == "ok" and float(r["inside_fraction"]) >= 0 for r in rows)
+    assert all(r["status"] == "ok" and r["problems"] == "" and float(r["inside_fraction"]) == 1.0
+               for r in rows)
     # every metric under outcome.json's names, as that run's outcome has it
     first = json.loads((out / "runs" / rows[0]["run"] / "outcome.json").read_text())
     assert set(first["metrics"]) <= set(rows[0]) and rows[0]["hex_ratio"] == str(
@@ -61,6 +63,24 @@ def test_a_sweep_on_the_embedded_cluster_has_one_row_per_run_and_resumes(tiny, t
                   progress=False)
     assert (again.ran, again.skipped) == (2, 2) and len(_rows(out / "results.csv")) == 4
     assert (out / "runs" / rows[0]["run"] / "outcome.json").stat().st_mtime_ns == stamp
+
+
+def test_a_run_whose_swarm_failed_is_a_row_with_its_problems_and_the_summary_counts_it(
+        tiny, tmp_path, capsys) -> None:
+    """A 10 s time limit ends the run with both gliders in the air: it ran, but the swarm failed,
+    and neither the row nor the summary may read as a success (resumed, the same)."""
+    args = ["sweep", str(tiny), "--set", "scenario.time_limit_s=10,200", "--out",
+            str(tmp_path / "s"), "--workers", "2", "--quiet"]
+    for again in (False, True):
+        assert main(args) == 0  # scored runs, as `swarmlink run` exits 0 on a failed swarm
+        said = capsys.readouterr().out
+        now = "0 run now, 2 already there" if again else "2 run now, 0 already there"
+        assert f"2 runs ({now}, 0 failed, 1 with problems)" in said
+        assert "PROBLEMS time_limit_s=10_seed1: units_lost:2;time_limit:2" in said
+        short, full = _rows(tmp_path / "s" / "results.csv")
+        assert (short["status"], short["problems"], short["inside_fraction"]) == (
+            "problems", "units_lost:2;time_limit:2", "0.0")
+        assert (full["status"], full["problems"]) == ("ok", "")
 
 
 def test_a_wrong_key_stops_the_sweep_before_anything_runs(tiny, tmp_path) -> None:
@@ -100,7 +120,7 @@ def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
                             "1-2", "--scheduler", address, "--out", str(tmp_path / "s"),
                             "--quiet"], capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
-        assert "2 runs (2 run now, 0 already there, 0 failed)" in r.stdout
+        assert "2 runs (2 run now, 0 already there, 0 failed, 0 with problems)" in r.stdout
         assert [row["seed"] for row in _rows(tmp_path / "s" / "results.csv")] == ["1", "2"]
     finally:
         for p in (worker, sched):
