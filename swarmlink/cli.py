@@ -10,7 +10,13 @@ from pathlib import Path
 
 from swarmlink import scenario
 from swarmlink.adapters.mavlink.transport import parse_udp_url
-from swarmlink.errors import OutputError, ParameterError, ScenarioError, SwarmlinkError
+from swarmlink.errors import (
+    LinkLostError,
+    OutputError,
+    ParameterError,
+    ScenarioError,
+    SwarmlinkError,
+)
 from swarmlink.reproduce.report import reproduce
 from swarmlink.run import run
 from swarmlink.run.folders import default_out
@@ -90,14 +96,15 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    """Exit 2 when the grid cannot be read (nothing ran), 1 when a run failed, else 0 (runs
+    """Exit 2 when nothing could run (a grid that cannot be read, no scheduler at the address
+    given), 1 when a run failed, else 0 (runs
     whose swarm failed are scored runs, as ``swarmlink run`` exits 0 on them: their problems are
     printed and in results.csv)."""
     try:
         res = sweep(Path(args.file) if args.file else None, parse_seeds(args.seeds),
                     [parse_set(s) for s in args.set], Path(args.out), args.workers,
                     args.scheduler, progress=not args.quiet)
-    except ScenarioError as err:
+    except (ScenarioError, LinkLostError) as err:
         print(f"swarmlink sweep: {err}", file=sys.stderr)
         return 2
     print(f"swarmlink sweep: {len(res.rows)} runs ({res.ran} run now, {res.skipped} already "

@@ -34,7 +34,7 @@ from typing import Any
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from swarmlink.errors import ScenarioError
+from swarmlink.errors import LinkLostError, ScenarioError
 from swarmlink.run import run
 from swarmlink.run.preflight import preflight
 from swarmlink.scenario import Mode, Scenario, from_dict
@@ -42,6 +42,8 @@ from swarmlink.scenario.reader import default_text, parse_toml, read_text
 from swarmlink.scenario.schema import DEFAULT_SOURCE
 
 FIXED_COLUMNS = ("seed", "status", "error", "problems", "run")
+#: how long a sweep waits for the scheduler it is given to answer (a live one answers in ms)
+SCHEDULER_TIMEOUT_S = 10
 
 
 @dataclass(frozen=True)
@@ -224,7 +226,12 @@ def _dispatch(src: Source, todo: list[Job], out: Path, workers: int | None,
 
     cluster = None
     if scheduler:
-        client = Client(scheduler, timeout="20s")
+        try:
+            client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+        except (OSError, TimeoutError, ValueError) as err:
+            raise LinkLostError(f"--scheduler {scheduler}: no dask scheduler answered there "
+                                f"within {SCHEDULER_TIMEOUT_S} s ({type(err).__name__}: {err}); "
+                                "nothing ran") from err
     else:
         n = workers or max(1, min(len(todo), os.cpu_count() or 1))
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -238,7 +245,8 @@ def _dispatch(src: Source, todo: list[Job], out: Path, workers: int | None,
             job = futures[fut]
             try:
                 row = fut.result()
-            except Exception as err:  # the worker itself died (KilledWorker, lost connection)
+            except Exception as err:  # the worker or the scheduler died (KilledWorker, lost
+                # connection); a run of it that finished is on disk, and a rerun reads it
                 row = {**_row(job), "status": "error", "error": f"{type(err).__name__}: {err}"}
             rows[job.run_id] = row
             res.ran += 1

@@ -4,18 +4,21 @@ sweep before anything runs, a run whose swarm failed is a row that says so."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import re
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from swarmlink.cli import main
 from swarmlink.errors import ScenarioError
+from swarmlink.run import sweep as sweep_module
 from swarmlink.run.sweep import parse_seeds, parse_set, sweep
 
 
@@ -95,10 +98,24 @@ def test_a_wrong_key_stops_the_sweep_before_anything_runs(tiny, tmp_path) -> Non
     assert r.returncode == 2 and "units.units" in r.stderr
 
 
-@pytest.mark.slow
-def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
-    """``dask scheduler`` and ``dask worker`` as a user starts them for a cluster, on 127.0.0.1;
-    the sweep connects with --scheduler and the worker runs every run."""
+def test_no_scheduler_at_the_address_is_a_clear_error_that_keeps_what_was_there(
+        tiny, tmp_path, capsys, monkeypatch) -> None:
+    monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT_S", 2)
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "results.csv").write_text("seed,status\n1,ok\n")
+    assert main(["sweep", str(tiny), "--scheduler", "tcp://127.0.0.1:9", "--out", str(out),
+                 "--quiet"]) == 2
+    said = capsys.readouterr().err
+    assert ("--scheduler tcp://127.0.0.1:9: no dask scheduler answered there within 2 s" in said
+            and "nothing ran" in said)
+    assert (out / "results.csv").read_text() == "seed,status\n1,ok\n"
+
+
+@contextlib.contextmanager
+def dask_cluster() -> Iterator[tuple[str, subprocess.Popen]]:
+    """``dask scheduler`` and one ``dask worker`` as a user starts them for a cluster, on
+    127.0.0.1: (the scheduler's address, its process); both stopped on the way out."""
     bin_dir = Path(sys.executable).parent
     sched = subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1",
                               "--port", "0", "--no-dashboard"], stdout=subprocess.PIPE,
@@ -116,12 +133,7 @@ def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
         worker = subprocess.Popen([str(bin_dir / "dask"), "worker", address, "--nworkers", "1",
                                    "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        r = subprocess.run([sys.executable, "-m", "swarmlink", "sweep", str(tiny), "--seeds",
-                            "1-2", "--scheduler", address, "--out", str(tmp_path / "s"),
-                            "--quiet"], capture_output=True, text=True, timeout=300)
-        assert r.returncode == 0, r.stderr[-2000:]
-        assert "2 runs (2 run now, 0 already there, 0 failed, 0 with problems)" in r.stdout
-        assert [row["seed"] for row in _rows(tmp_path / "s" / "results.csv")] == ["1", "2"]
+        yield address, sched
     finally:
         for p in (worker, sched):
             if p is not None:
@@ -133,3 +145,41 @@ def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
                     p.wait()
         if sched.stdout is not None:
             sched.stdout.close()
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
+    """The sweep connects with --scheduler and the worker runs every run."""
+    with dask_cluster() as (address, _):
+        r = subprocess.run([sys.executable, "-m", "swarmlink", "sweep", str(tiny), "--seeds",
+                            "1-2", "--scheduler", address, "--out", str(tmp_path / "s"),
+                            "--quiet"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "2 runs (2 run now, 0 already there, 0 failed, 0 with problems)" in r.stdout
+    assert [row["seed"] for row in _rows(tmp_path / "s" / "results.csv")] == ["1", "2"]
+
+
+@pytest.mark.slow
+def test_a_scheduler_killed_mid_sweep_ends_it_with_every_row_saying_what_became_of_it(
+        tiny, tmp_path) -> None:
+    """The scheduler dies once the first run is published: the sweep ends at once (exit 1),
+    results.csv has a row for each run, ok for the published one, an error naming the lost
+    scheduler for the others; a rerun would take up what is on disk."""
+    out = tmp_path / "s"
+    with dask_cluster() as (address, sched):
+        sweeping = subprocess.Popen([sys.executable, "-m", "swarmlink", "sweep", str(tiny),
+                                     "--seeds", "1-6", "--scheduler", address, "--out", str(out),
+                                     "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True)
+        end = time.monotonic() + 120
+        while not (out / "runs" / "seed1" / "outcome.json").exists():  # published, not staged
+            assert time.monotonic() < end and sweeping.poll() is None
+            time.sleep(0.1)
+        sched.kill()
+        said, _ = sweeping.communicate(timeout=120)
+    assert sweeping.returncode == 1
+    rows = {r["run"]: r for r in _rows(out / "results.csv")}
+    assert sorted(rows) == [f"seed{k}" for k in range(1, 7)] and rows["seed1"]["status"] == "ok"
+    lost = [r for r in rows.values() if r["status"] == "error"]
+    assert lost and all("scheduler" in r["error"] for r in lost)
+    assert f"6 runs (6 run now, 0 already there, {len(lost)} failed, 0 with problems)" in said
