@@ -136,11 +136,13 @@ def fast_ratio(n: int, sim_s: float, workers: int) -> tuple[float, float, float]
 
 def sitl_figures(n: int, sim_s: float, speedup: float | None = None) -> dict:
     """``outcome.json``'s ``sitl`` block for N units (default speedup unless given), every process
-    running."""
+    running, with ``died``: the processes that died or were killed meanwhile (the events')."""
     scn = scenario.default().with_overrides(units=n, speedup=speedup)
     scn = dataclasses.replace(scn, time_limit_s=sim_s)
     with tempfile.TemporaryDirectory() as d:
-        return run_sitl(scn, Path(d), progress=False)["sitl"]
+        result = run_sitl(scn, Path(d), progress=False)
+    died = [e["process"] for e in result["events"] if e["event"] in ("died", "killed")]
+    return {**result["sitl"], "died": died}
 
 
 def main() -> None:

@@ -5,7 +5,8 @@
 
 For each size N the default scenario with N units flies ``--sim-s`` sim seconds in sitl mode at
 speedup 1, every process running. It keeps up when its agents made ≥ 0.98 of the controller ticks
-due and its radio host ≥ 0.95 of the radio packets due (``outcome.json`` ``sitl``). Printed per N:
+due and its radio host ≥ 0.95 of the radio packets due (``outcome.json`` ``sitl``), and no
+process died or was killed meanwhile (its ``events``). Printed per N:
 those ratios, and the cores each kind of process used (CPU s ÷ wall s of the flight) beside the
 machine's core count, the baseline they share. ``--search`` then goes on from the last size that
 kept up, halving the step between it and the first that did not, to the nearest 5 units.
@@ -25,11 +26,13 @@ RESOLUTION = 5  # units: the search stops when it brackets the limit this closel
 def keeps_up(n: int, sim_s: float) -> bool:
     f = sitl_figures(n, sim_s, speedup=1.0)
     ticks, packets = f["agent_tick_ratio"], f["radio_tx_ratio"]
-    ok = ticks is not None and packets is not None and ticks >= TICKS_MIN and packets >= PACKETS_MIN
+    ok = (ticks is not None and packets is not None and ticks >= TICKS_MIN
+          and packets >= PACKETS_MIN and not f["died"])  # a dead process keeps up with nothing
     cores = f.get("cores_used") or {}
     where = ", ".join(f"{k} {v:.2f}" for k, v in sorted(cores.items(), key=lambda kv: -kv[1]))
     print(f"N={n}: real-time factor {f['real_time_factor']:.2f}; agent ticks {ticks}, radio packets "
-          f"{packets} -> {'keeps up' if ok else 'falls behind'}; cores used {sum(cores.values()):.2f} "
+          f"{packets}{'; died: ' + ', '.join(f['died']) if f['died'] else ''} -> "
+          f"{'keeps up' if ok else 'falls behind'}; cores used {sum(cores.values()):.2f} "
           f"of {os.cpu_count()} ({where})", flush=True)
     return ok
 
