@@ -97,9 +97,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     """Exit 2 when nothing could run (a grid that cannot be read, no scheduler at the address
-    given), 1 when a run failed, else 0 (runs
-    whose swarm failed are scored runs, as ``swarmlink run`` exits 0 on them: their problems are
-    printed and in results.csv)."""
+    given), 1 when a run failed, else 0: a run whose swarm failed was scored, as ``swarmlink run``
+    exits 0 on one; its problems are printed and in results.csv."""
     try:
         res = sweep(Path(args.file) if args.file else None, parse_seeds(args.seeds),
                     [parse_set(s) for s in args.set], Path(args.out), args.workers,

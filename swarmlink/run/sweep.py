@@ -283,22 +283,23 @@ def summary_png(path: Path, rows: list[dict[str, Any]], keys: list[str],
                 metrics: list[str]) -> Path:
     """Each numeric metric's values over the seeds, one box per combination of swept values,
     over every scored run: those with problems too, or a sweep would hide where the swarm failed."""
-    ok = [r for r in rows if r["status"] != "error"]
-    bad = sum(r["status"] == "problems" for r in ok)
+    scored = [r for r in rows if r["status"] != "error"]
+    bad = sum(r["status"] == "problems" for r in scored)
+
     def is_number(v: Any) -> bool:
         return isinstance(v, int | float) and not isinstance(v, bool)
 
     numeric = [m for m in metrics
-               if any(is_number(r.get(m)) for r in ok)
-               and all(is_number(r.get(m)) or r.get(m) is None for r in ok)]
+               if any(is_number(r.get(m)) for r in scored)
+               and all(is_number(r.get(m)) or r.get(m) is None for r in scored)]
     groups: dict[str, list[dict[str, Any]]] = {}
-    for r in ok:
+    for r in scored:
         groups.setdefault(", ".join(f"{k.rsplit('.', 1)[-1]}={r[k]}" for k in keys) or "all", []
                           ).append(r)
     cols = 3
     nrows = max(1, math.ceil(len(numeric) / cols))
     fig = Figure(figsize=(4 * cols, 2.6 * nrows + 0.6), layout="constrained")
-    fig.suptitle(f"{len(ok)} runs of {len(rows)} scored, {bad} of them with problems; each box: "
+    fig.suptitle(f"{len(scored)} runs of {len(rows)} scored, {bad} of them with problems; each box: "
                  "the seeds of one setting")
     for i, m in enumerate(numeric):
         ax = fig.add_subplot(nrows, cols, i + 1)

@@ -96,8 +96,7 @@ def spans(n: int, workers: int) -> list[Span]:
     rest = workers - 1
     best: tuple[float, int, int] | None = None
     for xa in range(1, n - rest + 1):
-        size, extra = divmod(n - xa, rest)
-        for xv in range(min(xa, size) + 1):
+        for xv in range(min(xa, (n - xa) // rest) + 1):  # no more than the smallest worker's
             cost = step_units(n, xv, xa, rest)
             if best is None or cost < best[0] - 1e-9:
                 best = (cost, xv, xa)
