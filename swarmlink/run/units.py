@@ -65,18 +65,22 @@ def to_vehicle(dst: Address) -> bool:
     return isinstance(dst, tuple) and dst[0] == "vehicle"
 
 
-#: a unit's vehicle's and agent's shares of its work in a fast step (the timed parts of 60 sim s
-#: at 100 units with 2 workers)
-VEHICLE_SHARE, AGENT_SHARE = 0.45, 0.55
 WORKER_AGENT_COST = 1.1  # an agent in a worker against one in the run (its relays: pickled, put)
+
+
+def agent_share(n: int) -> float:
+    """A unit's agent's share of its work in a fast step, its vehicle's the rest: an agent handles
+    its peers' messages, so the share grows with N. Fitted to the timed parts of 60 sim s: 0.49
+    at the default's 12 units (one process, 2026-12-21), 0.55 at 100 (2 workers)."""
+    return min(0.6, 0.49 + 0.06 * (n - 12) / 88)
 
 
 def serve_units(n: int) -> float:
     """What the run's own process does beside its units (the recorder, the radios, the hub), in
     units' worth of vehicle and agent work: fitted to the timed parts of 60 sim s with 2 workers,
-    about 3 at the default's 12 units and 38 at ``bench/swarm_100_local.toml``'s 100; the radio
+    2.5 at the default's 12 units and 38 at ``bench/swarm_100_local.toml``'s 100; the radio
     medium and the hub grow faster than N. Only the wall time depends on it, never an output."""
-    return 0.15 * n**1.2
+    return 0.103 * n**1.283
 
 
 class Span(NamedTuple):
@@ -122,7 +126,8 @@ def step_units(n: int, xv: int, xa: int, rest: int) -> float:
         worker w: max(its flight, serving) + its agents
 
     and the step lasts the longer. Only the wall time depends on it, never an output."""
-    v, a, s = VEHICLE_SHARE, AGENT_SHARE, serve_units(n)
+    a, s = agent_share(n), serve_units(n)
+    v = 1.0 - a
     a_worker = a * WORKER_AGENT_COST  # a worker's agent also costs its relays through the pipe
     size, extra = divmod(n - xa, rest)
     agents = [size + (w < extra) for w in range(rest)]

@@ -15,11 +15,10 @@ from swarmlink.run.fast import FastSwarm, run_fast
 from swarmlink.run.recording import Recorder
 from swarmlink.run.scoring import lost_units, outcome
 from swarmlink.run.units import (
-    AGENT_SHARE,
-    VEHICLE_SHARE,
     WORKER_AGENT_COST,
     ServedUnits,
     Span,
+    agent_share,
     serve_units,
     spans,
     step_units,
@@ -59,7 +58,8 @@ def test_the_default_on_two_processes_overlaps_the_runs_serving_with_the_workers
 
 def test_the_step_model_waits_for_the_slowest_worker_and_the_serving():
     """A worker's agents wait for the step to begin (the serving), the run's for every flight."""
-    v, a, s = VEHICLE_SHARE, AGENT_SHARE, serve_units(12)
+    a, s = agent_share(12), serve_units(12)
+    v = 1.0 - a
     # 12 units on 3: the run flies 2 and ticks 4; worker 1 flies 4 (its 2 and the run's 2 more)
     # and ticks 4, worker 2 flies and ticks 4
     flight = 6 * v
