@@ -32,8 +32,8 @@ def reproduce(
 ) -> list[tuple[Run, Result]]:
     """Run each selected reproduction into ``out_dir``, on ``workers`` processes (each run seeds
     its own draws, so the rows do not depend on which process ran them); a run that raises, or
-    whose process died or could not run it, is reported as differing and the others still run. The report is
-    rewritten, in selection order, each time a run ends."""
+    whose process died or could not run it, is reported as differing and the others still run.
+    The report is rewritten, in selection order, each time a run ends."""
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = select(only)
     done: dict[str, tuple[Run, Result, float]] = {}
