@@ -183,6 +183,13 @@ def _finished(job: Job, out: Path) -> dict[str, Any] | None:
         return None
 
 
+def lost_row(job: Job, out: Path, err: BaseException) -> dict[str, Any]:
+    """The row of a run whose result never came back: its outcome if the worker published one
+    before the link went (the row then agrees with what a rerun would skip), else an error."""
+    return _finished(job, out) or {**_row(job), "status": "error",
+                                   "error": f"{type(err).__name__}: {err}"}
+
+
 @dataclass
 class SweepResult:
     rows: list[dict[str, Any]]
@@ -246,8 +253,7 @@ def _dispatch(src: Source, todo: list[Job], out: Path, workers: int | None,
             try:
                 row = fut.result()
             except Exception as err:  # the worker or the scheduler died (KilledWorker, lost
-                # connection); a run of it that finished is on disk, and a rerun reads it
-                row = {**_row(job), "status": "error", "error": f"{type(err).__name__}: {err}"}
+                row = lost_row(job, out, err)  # connection)
             rows[job.run_id] = row
             res.ran += 1
             bar.update(1)

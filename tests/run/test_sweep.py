@@ -19,7 +19,7 @@ import pytest
 from swarmlink.cli import main
 from swarmlink.errors import ScenarioError
 from swarmlink.run import sweep as sweep_module
-from swarmlink.run.sweep import parse_seeds, parse_set, sweep
+from swarmlink.run.sweep import Source, lost_row, parse_seeds, parse_set, plan, run_job, sweep
 
 
 @pytest.fixture
@@ -112,6 +112,20 @@ def test_no_scheduler_at_the_address_is_a_clear_error_that_keeps_what_was_there(
     assert (out / "results.csv").read_text() == "seed,status\n1,ok\n"
 
 
+def test_a_run_whose_result_was_lost_on_the_way_is_its_outcome_if_one_was_published(
+        tiny, tmp_path) -> None:
+    """The worker published seed 1 and the link went before its result came back: the row is
+    the scored run a rerun would skip; seed 2 never finished and is the error."""
+    src = Source.read(tiny)
+    published, unfinished = plan(src, [1, 2], [])
+    ran = run_job(src, published, str(tmp_path / "runs"))
+    lost = OSError("Timed out trying to connect to the scheduler")
+    assert ran["status"] == "ok" and lost_row(published, tmp_path, lost) == ran
+    assert lost_row(unfinished, tmp_path, lost) == {
+        "seed": 2, "status": "error", "error": "OSError: Timed out trying to connect to the "
+        "scheduler", "problems": "", "run": "seed2"}
+
+
 @contextlib.contextmanager
 def dask_cluster() -> Iterator[tuple[str, subprocess.Popen]]:
     """``dask scheduler`` and one ``dask worker`` as a user starts them for a cluster, on
@@ -162,9 +176,9 @@ def test_a_sweep_on_a_real_dask_scheduler_and_worker(tiny, tmp_path) -> None:
 @pytest.mark.slow
 def test_a_scheduler_killed_mid_sweep_ends_it_with_every_row_saying_what_became_of_it(
         tiny, tmp_path) -> None:
-    """The scheduler dies once the first run is published: the sweep ends at once (exit 1),
-    results.csv has a row for each run, ok for the published one, an error naming the lost
-    scheduler for the others; a rerun would take up what is on disk."""
+    """The scheduler dies once the first run is published, before or after its result reached
+    the sweep: the sweep ends at once (exit 1), results.csv has a row for each run, ok for the
+    published one, an error naming the lost scheduler for the others."""
     out = tmp_path / "s"
     with dask_cluster() as (address, sched):
         sweeping = subprocess.Popen([sys.executable, "-m", "swarmlink", "sweep", str(tiny),
