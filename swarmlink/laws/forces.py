@@ -16,6 +16,7 @@ Regularisation (so coincident units or a unit on the contour give finite forces)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -264,26 +265,28 @@ def inter_member(
 def unit_inter_member(
     z_i: complex,
     i: int,
-    peers: np.ndarray,
-    peer_ids: np.ndarray,
+    peers: Sequence[complex],
+    peer_ids: Sequence[int],
     k_m: float,
     d_0: float = 0.0,
-    d_c: float = np.inf,
+    d_c: float = math.inf,
     gap_min_m: float = GAP_MIN_M,
 ) -> complex:
-    """F̃_M on unit i alone (4.4.1, 4.4.8) from ``peers`` (complex, the units ``peer_ids``), the
-    row of :func:`inter_member` one agent needs, without its N×N blocks; a coincident peer pushes
-    +x on the lower index, as there."""
-    d = z_i - peers
-    r = np.abs(d)
-    keep = r < d_c
-    d, r, ids = d[keep], r[keep], peer_ids[keep]
-    coincident = r == 0
-    if coincident.any():
-        d = np.where(coincident, np.where(ids > i, 1.0, -1.0), d)
-        r = np.where(coincident, 1.0, r)
-    gap = np.maximum(r - d_0, gap_min_m)
-    return complex(np.sum(d * (k_m / (r * gap * gap))))
+    """F̃_M on unit i alone (4.4.1, 4.4.8) from ``peers`` (the units ``peer_ids``), the row of
+    :func:`inter_member` one agent needs, without its N×N blocks; a coincident peer pushes +x on
+    the lower index, as there. Plain numbers: an agent's peers in range are a few dozen at most,
+    where numpy's cost per call is most of the time."""
+    u = 0j
+    for z_j, j in zip(peers, peer_ids, strict=True):
+        d = z_i - z_j
+        r = abs(d)
+        if not r < d_c:
+            continue
+        if r == 0:
+            d, r = (1.0 if j > i else -1.0), 1.0
+        gap = max(r - d_0, gap_min_m)
+        u += d * (k_m / (r * gap * gap))
+    return u
 
 
 def _known(

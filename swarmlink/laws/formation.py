@@ -43,6 +43,9 @@ class Stage(IntEnum):
     FROZEN = 3  # the optional freeze of §4.4.2: relative positions held for the landing
 
 
+_COHESIVE, _FORMATION = int(Stage.COHESIVE), int(Stage.FORMATION)  # plain ints in the loops
+
+
 class SwitchRule(StrEnum):
     """Which rule of :meth:`Formation.update_stage` moved a unit to stage 2 (docs/theory.md §9)."""
 
@@ -225,46 +228,57 @@ class Formation:
                 elif late:
                     self._switch(new_stage, cand, SwitchRule.FALLBACK)
                 continue
-            for i in cand:
+            area_of = self.assignment.tolist()
+            for i in cand.tolist():
                 pos = np.array(known[i], dtype=np.complex128)
                 pos[i] = z[i]
-                rule = self._decide(i, pos, known_mask[i], members, area.circle, late)
+                rule = self._decide(i, pos.tolist(), known_mask[i].tolist(), area_of, a,
+                                    area.circle, late)
                 if rule is not None:
                     self._switch(new_stage, [i], rule)
         self.stage = new_stage
 
-    def unit_update_stage(self, i: int, view: np.ndarray, alt_m: np.ndarray,
-                          known: np.ndarray, t_s: float | None = None) -> None:
-        """:meth:`update_stage` for unit i alone on its own view: ``view`` (N,) is where it
-        believes every unit is (its own entry its own position), ``known`` (N,) which of them it
-        knows. What one agent decides each tick, without the N×N arrays of the swarm-wide call."""
+    def unit_update_stage(self, i: int, view: Sequence[complex], alt_m: Sequence[float],
+                          known: Sequence[bool], t_s: float | None = None) -> None:
+        """:meth:`update_stage` for unit i alone on its own view: ``view`` (N) is where it
+        believes every unit is (its own entry its own position), ``known`` (N) which of them it
+        knows. What one agent decides each tick, without the N×N arrays of the swarm-wide call;
+        lists of plain numbers, as an agent's row is a dozen of them, where numpy's cost per call
+        was most of the time."""
         self._enter_freeze(alt_m)
         a = int(self.assignment[i])
-        if a < 0 or self.stage[i] != Stage.COHESIVE:
+        if a < 0 or self.stage[i] != _COHESIVE:  # a numpy scalar against an IntEnum: 6 µs
             return
         late = t_s is not None and t_s >= self.switch_by_s
-        rule = self._decide(i, view, known, self.assignment == a, self.areas[a].circle, late)
+        rule = self._decide(i, view, known, self.assignment.tolist(), a, self.areas[a].circle,
+                            late)
         if rule is not None:
             self._switch(self.stage, [i], rule)
 
-    def _enter_freeze(self, alt_m: npt.ArrayLike | None) -> None:
+    def _enter_freeze(self, alt_m: npt.ArrayLike | Sequence[float] | None) -> None:
         """Freeze swarm-wide once any active unit is at or below ``freeze_alt_m`` (§4.4.2)."""
         if self.freeze_alt_m is not None and alt_m is not None and not self.frozen:
-            if np.any(np.asarray(alt_m)[self.active] <= self.freeze_alt_m):
+            low = self.freeze_alt_m
+            heights = alt_m.tolist() if isinstance(alt_m, np.ndarray) else alt_m
+            if any(h <= low for h, area in zip(heights, self.assignment.tolist(), strict=True)
+                   if area >= 0):
                 self.frozen = True
                 self.stage[:] = Stage.FROZEN
 
-    def _decide(self, i: int, pos: np.ndarray, known: np.ndarray, members: np.ndarray,
-                circle: tuple[complex, float], late: bool) -> SwitchRule | None:
-        """Whether unit i of stage 1 switches, on where it believes the units are (``pos``, its
-        own entry its own position) and which it knows: the rule of :meth:`update_stage`."""
-        mask = np.asarray(known, bool) & members
-        mask[i] = True
-        centre, radius = circle
-        if np.any(self.stage[mask] >= Stage.FORMATION):
+    def _decide(self, i: int, pos: Sequence[complex], known: Sequence[bool],
+                area_of: Sequence[int], a: int, circle: tuple[complex, float],
+                late: bool) -> SwitchRule | None:
+        """Whether unit i of area ``a``, in stage 1, switches, on where it believes the units
+        are (``pos``, its own entry its own position) and which it knows (``area_of``: each
+        unit's area): the rule of :meth:`update_stage`."""
+        counted = [j for j, (k, area) in enumerate(zip(known, area_of, strict=True))
+                   if (k and area == a) or j == i]
+        stage = self.stage.tolist()
+        if any(stage[j] >= _FORMATION for j in counted):
             return SwitchRule.HEARD
-        quorum = mask.sum() >= self.switch_quorum * members.sum()
-        if quorum and np.all(np.abs(pos[mask] - centre) <= radius):
+        centre, radius = circle
+        quorum = len(counted) >= self.switch_quorum * area_of.count(a)
+        if quorum and all(abs(pos[j] - centre) <= radius for j in counted):
             return SwitchRule.EVIDENCE
         return SwitchRule.FALLBACK if late else None
 
@@ -367,11 +381,11 @@ class Formation:
         return out
 
     @staticmethod
-    def _stage1_pull(area: Area, zi: np.ndarray) -> np.ndarray:
-        """F_A1 toward the stage-1 circle's centre, always on (4.2.11)."""
+    def _stage1_pull(area: Area, zi: _Z) -> _Z:
+        """F_A1 toward the stage-1 circle's centre, always on (4.2.11): :func:`forces.attraction`
+        toward it with n = 0, its closed form k_A1 l(γ) (z_s − z_i), on an array or one point."""
         centre, _ = area.circle
-        return forces.attraction(zi, area.contour, area.params.k_A1,
-                                 np.zeros(zi.size, np.int8), toward=centre)
+        return area.params.k_A1 * area.contour.length * (centre - zi)
 
     @staticmethod
     def _stage2_forces(area: Area, zi: np.ndarray) -> np.ndarray:
@@ -385,31 +399,44 @@ class Formation:
         return (forces.anti_chattering_attraction(zi, area.contour, p.k_A2, p.k_AC, n)
                 + forces.contour_repulsion(zi, area.contour, p.k_R2, n))
 
-    def unit_control(self, i: int, view: np.ndarray, v_i: complex, heard: np.ndarray) -> complex:
-        """u_i for unit i alone on its own view (4.2.9, 4.2.10): ``view`` (N,) is where it believes
-        every unit is (its own entry its own position), ``heard`` (N,) which of them count for F_M.
+    def unit_control(self, i: int, view: Sequence[complex], v_i: complex,
+                     heard: Sequence[bool]) -> complex:
+        """u_i for unit i alone on its own view (4.2.9, 4.2.10): ``view`` (N) is where it believes
+        every unit is (its own entry its own position), ``heard`` (N) which of them count for F_M.
         :meth:`control`'s row i with ``known[i] = view``, without its N×N arrays: what one agent
-        evaluates each tick. The stage latch is :meth:`unit_update_stage`'s."""
-        a = int(self.assignment[i])
+        evaluates each tick, in plain numbers but for the contour's K samples. The stage latch is
+        :meth:`unit_update_stage`'s."""
+        area_of = self.assignment.tolist()
+        a = area_of[i]
         if a < 0:
             return 0j
         area = self.areas[a]
         p = area.params
-        zi = forces._check_z(view[i : i + 1])
+        z_i = _finite(view, i)
         u = 0j
         if not self.frozen:
-            mask = np.asarray(heard, bool) & self.active
-            mask[i] = False
-            peers = np.flatnonzero(mask)
-            u += forces.unit_inter_member(zi[0], i, forces._check_z(view[peers], "view"), peers,
+            peers = [j for j, (h, area_j) in enumerate(zip(heard, area_of, strict=True))
+                     if h and area_j >= 0 and j != i]
+            u += forces.unit_inter_member(z_i, i, [_finite(view, j) for j in peers], peers,
                                           p.k_M, p.d_0, p.d_c)
-            u += complex(self._contour_forces(area, zi, self.stage[i : i + 1])[0])
+            if self.stage[i] == _COHESIVE:
+                u += self._stage1_pull(area, z_i)
+            else:
+                u += complex(self._stage2_forces(area, np.array([z_i]))[0])
         u -= p.k_F * complex(v_i)
         for obs in self.obstacles:
-            u += complex(forces.obstacle(zi, obs, p.k_O)[0])
+            u += complex(forces.obstacle(np.array([z_i]), obs, p.k_O)[0])
         if abs(u) > p.F_max:
             u *= p.F_max / abs(u)
         return u
+
+
+def _finite(view: Sequence[complex], j: int) -> complex:
+    """Entry j of a unit's view, which must be finite (as :func:`forces._check_z` has it)."""
+    z = complex(view[j])
+    if not (math.isfinite(z.real) and math.isfinite(z.imag)):
+        raise ParameterError(f"view[{j}] is not finite ({z}); positions must be finite")
+    return z
 
 
 def integrate(z: _Z, v: _Z, u: _Z, m: float | np.ndarray, dt_s: float) -> tuple[_Z, _Z]:

@@ -195,8 +195,8 @@ class Controller:
         own = self.own
         assert own is not None, "step before the first own position"
         visible, heard = self.visible(now_s), self.heard(now_s)
-        zs = self.local([own, *visible.values()])
-        own_z = complex(zs[0])
+        zs = self.local([own, *visible.values()]).tolist()
+        own_z = zs[0]
         if self.z_ref is None:
             self.z_ref = own_z  # the reference starts where the unit is released
         ctl = self.cfg.controller
@@ -238,7 +238,7 @@ class Controller:
         z, alt, known, _ = self._arrays(peer_z)
         self._update_stage(z, alt, known, now_s)
 
-    def _update_stage(self, z: np.ndarray, alt: np.ndarray, known: np.ndarray,
+    def _update_stage(self, z: list[complex], alt: list[float], known: list[bool],
                       now_s: float) -> None:
         """The stage latch for this unit on every peer it knows, held ones included (§9.1)."""
         self.form.unit_update_stage(self.cfg.unit, z, alt, known, self._since_release(now_s))
@@ -258,22 +258,18 @@ class Controller:
 
     def _arrays(
         self, peer_z: dict[int, PeerPoint]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[list[complex], list[float], list[bool], list[bool]]:
         """(z, alt, known, heard) of the swarm as this unit knows it, its own row its
         reference; ``known`` masks every peer counted, ``heard`` those heard within
         ``peer_age_limit_s``. The peers' stages as they said them, and a switch heard of latched
         (§9, rule 2: a unit of its area that it heard say stage ≥ 2 has switched, whether or not
-        it still counts it)."""
+        it still counts it). Lists: the laws take one unit's row in plain numbers."""
         n, i = self.n_units, self.cfg.unit
         assert self.own is not None and self.z_ref is not None
-        z = np.zeros(n, np.complex128)
-        alt = np.full(n, np.inf)
-        known = np.zeros(n, bool)
-        heard = np.zeros(n, bool)
-        if peer_z:  # one fancy-indexed store per array: element stores cost per call
-            idx = list(peer_z)
-            zj, alt_j, fresh = zip(*peer_z.values(), strict=True)
-            z[idx], alt[idx], known[idx], heard[idx] = zj, alt_j, True, fresh
+        z, alt = [0j] * n, [math.inf] * n
+        known, heard = [False] * n, [False] * n
+        for j, (zj, alt_j, fresh) in peer_z.items():
+            z[j], alt[j], known[j], heard[j] = zj, alt_j, True, fresh
         z[i], alt[i] = self.z_ref, self.own.alt_m
         assignment, stage = self.cfg.assignment, self.form.stage
         mine, stages = assignment[i], stage.tolist()
