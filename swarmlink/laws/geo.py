@@ -1,10 +1,12 @@
 """WGS-84 latitude/longitude/altitude <-> local East-North-Up metres about a scenario origin.
 
 The laws work in a flat local frame (x east, y north, metres; z = x + iy in the thesis' complex
-notation). The geodesy is pymap3d's (geodetic2ecef on WGS-84); we only keep the origin's half of
-geodetic2enu and invert it by Newton's method, because pymap3d's per-call cost was a fifth of fast
-mode's run time (agents and SITLs convert every control tick). For that reason one point takes
-geodetic2ecef's formula in math floats, with no numpy call per step.
+notation). The geodesy is pymap3d's geodetic2ecef on WGS-84, its formula line for line; we only keep
+the origin's half of geodetic2enu and invert it by Newton's method, because pymap3d's per-call cost
+was a fifth of fast mode's run time (agents and SITLs convert every control tick). For that reason
+one point takes the formula in math floats, with no numpy call per step, and the prime-vertical
+radius divides by a square root where pymap3d calls hypot: a scalar np.hypot cost half of a point's
+2.8 µs, math.hypot rounds differently from the array path's, and a square root is the same in both.
 """
 
 from __future__ import annotations
@@ -33,16 +35,30 @@ POINT_BATCH_MIN = 8
 
 
 def _geodetic2ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
-    """pymap3d.geodetic2ecef (WGS-84) for one point, its formula line for line in floats: the
-    array path's value bit for bit (tested). The hypot is numpy's, the C library's that the array
-    path calls: math.hypot rounds differently in the last bit."""
+    """pymap3d.geodetic2ecef (WGS-84) for one point in floats: :func:`_geodetic2ecef`'s value
+    bit for bit (tested)."""
     a, b = WGS84.semimajor_axis, WGS84.semiminor_axis
     lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    n = a**2 / float(np.hypot(a * math.cos(lat), b * math.sin(lat)))  # prime-vertical radius
+    ac, bs = a * math.cos(lat), b * math.sin(lat)
+    n = a**2 / math.sqrt(ac * ac + bs * bs)  # prime-vertical radius
     return (
         (n + alt_m) * math.cos(lat) * math.cos(lon),
         (n + alt_m) * math.cos(lat) * math.sin(lon),
         (n * (b / a) ** 2 + alt_m) * math.sin(lat),
+    )
+
+
+def _geodetic2ecef(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray) -> tuple:
+    """pymap3d.geodetic2ecef (WGS-84) on arrays, the prime-vertical radius as the point path
+    has it."""
+    a, b = WGS84.semimajor_axis, WGS84.semiminor_axis
+    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
+    ac, bs = a * np.cos(lat), b * np.sin(lat)
+    n = a**2 / np.sqrt(ac * ac + bs * bs)
+    return (
+        (n + alt_m) * np.cos(lat) * np.cos(lon),
+        (n + alt_m) * np.cos(lat) * np.sin(lon),
+        (n * (b / a) ** 2 + alt_m) * np.sin(lat),
     )
 
 
@@ -89,17 +105,16 @@ class LocalFrame:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Geodetic -> (east_m, north_m, up_m) about the origin.
 
-        pymap3d's geodetic2ecef, then the origin's fixed rotation: what pymap3d.geodetic2enu
-        computes, without redoing the origin's half on every call. One point (what every control
-        tick converts) takes geodetic2ecef's formula in ``math`` floats: numpy's per-call cost
-        was most of the 5.7 µs.
+        pymap3d's geodetic2ecef (:func:`_geodetic2ecef`), then the origin's fixed rotation: what
+        pymap3d.geodetic2enu computes, without redoing the origin's half on every call. One point
+        (what every control tick converts) takes the formula in ``math`` floats: numpy's per-call
+        cost was most of the 5.7 µs.
         """
         if isinstance(lat_deg, float) and isinstance(lon_deg, float) and isinstance(alt_m, float | int):
             x, y, z = _geodetic2ecef_point(lat_deg, lon_deg, float(alt_m))
         else:
-            x, y, z = pymap3d.geodetic2ecef(
-                np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float),
-                ell=WGS84,
+            x, y, z = _geodetic2ecef(
+                np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float)
             )
         e, n, u = self._rotate(x, y, z)
         return np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)
@@ -181,13 +196,13 @@ class LocalFrame:
     def _point_memo(self) -> dict[tuple[float, float], complex]:
         return {}
 
-    def points_to_complex(self, lat_deg: list[float], lon_deg: list[float]) -> np.ndarray:
+    def points_to_complex(self, lat_deg: list[float], lon_deg: list[float]) -> list[complex]:
         """:meth:`to_complex` of points that many callers convert alike (every agent reckons with
         the same peer reports each tick): each point is converted once per frame, the new ones
         in one numpy call, or in floats when they are few. numpy computes each element alone and
-        the float path is the same formula with the same sin, cos and hypot, so a point's value
-        depends neither on the points beside it nor on the path (tested): :meth:`to_complex`'s,
-        bit for bit."""
+        the float path is the same formula with the same sin, cos and square root, so a point's
+        value depends neither on the points beside it nor on the path (tested):
+        :meth:`to_complex`'s, bit for bit. A list: an agent's row is a dozen points, in plain numbers."""
         memo = self._point_memo
         points = list(zip(lat_deg, lon_deg, strict=True))
         new = [p for p in points if p not in memo]
@@ -202,4 +217,4 @@ class LocalFrame:
             lat, lon = zip(*new, strict=True)
             z = self.to_complex(np.array(lat), np.array(lon)).tolist()
             memo.update(zip(new, z, strict=True))
-        return np.array([memo[p] for p in points], np.complex128)
+        return [memo[p] for p in points]

@@ -67,8 +67,8 @@ def test_across_the_antimeridian_and_a_pole_coordinates_stay_in_range() -> None:
 
 def test_one_point_gives_what_the_array_gives() -> None:
     """A single point runs in floats (every control tick converts one); it must answer as the
-    numpy path does, bit for bit: both are pymap3d's formula with the same sin, cos and hypot,
-    so an agent's points converted either way are the same numbers (the fast run's bytes)."""
+    numpy path does, bit for bit: both are pymap3d's formula with the same sin, cos and square
+    root, so an agent's points converted either way are the same numbers (the fast run's bytes)."""
     f = LocalFrame(47.3977, 8.5456, 488.0)
     rng = np.random.default_rng(9)
     e, n = rng.uniform(-20e3, 20e3, (2, 500))
@@ -117,8 +117,8 @@ def test_points_converted_once_answer_as_one_batch_does_bit_for_bit() -> None:
     whole = f.to_complex(np.array(lat), np.array(lon))
     for k in range(0, 300, 7):  # asked in uneven, overlapping pieces, as agents ask
         part = f.points_to_complex(lat[k : k + 13], lon[k : k + 13])
-        assert part.dtype == np.complex128
-        assert np.array_equal(part, whole[k : k + 13])
+        assert all(type(z) is complex for z in part)  # plain numbers, as the laws' unit path takes
+        assert part == whole[k : k + 13].tolist()
     assert np.array_equal(f.points_to_complex(lat, lon), whole)
     assert np.array_equal(LocalFrame(-37.80, 144.96, 30.0).points_to_complex(lat[::-1], lon[::-1]),
                           whole[::-1])

@@ -184,7 +184,7 @@ class Controller:
             heard = self.heard(now_s)
         return self.n_units > 1 and bool(self.heard_at) and heard == 0
 
-    def local(self, fixes: list[Fix]) -> np.ndarray:
+    def local(self, fixes: list[Fix]) -> list[complex]:
         """Local positions of several fixes (the laws' complex metres), each report converted once
         for every agent of the frame."""
         return self.cfg.frame.points_to_complex([f.lat_deg for f in fixes],
@@ -195,7 +195,7 @@ class Controller:
         own = self.own
         assert own is not None, "step before the first own position"
         visible, heard = self.visible(now_s), self.heard(now_s)
-        zs = self.local([own, *visible.values()]).tolist()
+        zs = self.local([own, *visible.values()])
         own_z = zs[0]
         if self.z_ref is None:
             self.z_ref = own_z  # the reference starts where the unit is released
