@@ -123,3 +123,68 @@ def test_one_packet_datagrams_decode_as_the_byte_loop_does(monkeypatch) -> None:
     assert sum(codec._one_v2_packet(d) for d in data) > 200  # most take the new path
     assert fast == answers(False)
     assert fast[-1][0] > 0 and fast[-1][1] > 0 and fast[-1][2] > 0  # all three kinds occurred
+
+
+_RANGES = {"uint8_t": (0, 2**8 - 1), "int8_t": (-(2**7), 2**7 - 1), "uint16_t": (0, 2**16 - 1),
+           "int16_t": (-(2**15), 2**15 - 1), "uint32_t": (0, 2**32 - 1),
+           "int32_t": (-(2**31), 2**31 - 1), "uint64_t": (0, 2**64 - 1),
+           "int64_t": (-(2**63), 2**63 - 1)}
+
+
+def _random_message(cls: type, rng: random.Random, zeros: bool = False):
+    """An instance of ``cls`` with a random value of each field's type (all zeros: MAVLink 2
+    then cuts the whole payload but one byte)."""
+    values = []
+    for t in cls.fieldtypes:
+        if zeros:
+            values.append(0)
+        elif t in ("float", "double"):
+            values.append(rng.choice([rng.uniform(-1e6, 1e6), 0.0, -0.0, float("inf")]))
+        else:
+            values.append(rng.randint(*_RANGES[t]))
+    return cls(*values)
+
+
+def _as_decoded(msg) -> dict:
+    """Everything a decoded message holds, its header by value."""
+    return {**vars(msg), "_header": vars(msg._header)}
+
+
+def test_the_compiled_frames_pack_and_decode_what_pymavlink_does_for_every_plain_message() -> None:
+    """Every dialect message of plain numbers, with random and with all-zero fields: the compiled
+    frame packs pymavlink's bytes (sequence, ids, cut payload, CRC) and decodes them into the
+    message pymavlink's decode makes, every attribute alike; the others stay pymavlink's."""
+    from swarmlink.adapters.mavlink.codec import compiled
+
+    rng = random.Random(13)
+    plain = [cls for mid, cls in sorted(mavlink.mavlink_map.items()) if compiled(mid) is not None]
+    assert len(plain) > 100 and mavlink.MAVLink_set_attitude_target_message not in plain  # q[4]
+    assert mavlink.MAVLink_param_value_message not in plain  # char[16]
+    ours = (mavlink.MAVLink_global_position_int_message, mavlink.MAVLink_heartbeat_message,
+            mavlink.MAVLink_set_position_target_global_int_message,
+            mavlink.MAVLink_position_target_global_int_message, mavlink.MAVLink_attitude_message)
+    assert set(ours) <= set(plain)  # what a fast run sends every tick
+    ref = mavlink.MAVLink(None, srcSystem=0, srcComponent=0)
+    for cls in plain:
+        for trial in range(4):
+            sysid, compid, seq = rng.randint(1, 255), rng.randint(0, 255), rng.randint(0, 255)
+            msg = _random_message(cls, rng, zeros=trial == 0)
+            enc = Encoder(sysid, compid)
+            enc.mav.seq = ref.seq = seq
+            ref.srcSystem, ref.srcComponent = sysid, compid
+            data = enc.pack(msg)
+            assert data == bytes(msg.pack(ref)), (cls.msgname, trial)
+            assert enc.mav.seq == (seq + 1) % 256
+            assert _as_decoded(compiled(cls.id).decode(data)) == _as_decoded(
+                mavlink.MAVLink(None).decode(bytearray(data))), (cls.msgname, trial)
+
+
+def test_a_packet_whose_crc_fails_is_pymavlinks_to_refuse() -> None:
+    from swarmlink.adapters.mavlink.codec import compiled
+
+    data = bytearray(Encoder(9, 1).pack(heartbeat()))
+    data[-1] ^= 0xFF
+    assert compiled(0).decode(bytes(data)) is None
+    parser = DatagramParser()
+    assert parser.feed(bytes(data)) == [] and parser.rejected == 1
+    assert "invalid MAVLink CRC" in parser.last_error
