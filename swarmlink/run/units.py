@@ -71,7 +71,11 @@ WORKER_AGENT_COST = 1.1  # an agent in a worker against one in the run (its rela
 def agent_share(n: int) -> float:
     """A unit's agent's share of its work in a fast step, its vehicle's the rest: an agent handles
     its peers' messages, so the share grows with N. Fitted to the timed parts of 60 sim s: 0.49
-    at the default's 12 units (one process, 2026-12-21), 0.55 at 100 (2 workers)."""
+    at the default's 12 units (one process, 2026-12-21), 0.55 at 100 (2 workers). Since the
+    agents' laws went to plain numbers the shares read 0.34 and 0.50; refit to them (and serving
+    to 3.3 and 45), the model picked 5/52 at 100 units, which ran 15 % slower than the 11/50 these
+    give, and 4/5 at 12, no faster than 4/6: it underrates a worker's share of the pipe
+    (docs/architecture.md §4). These stand until the model counts that."""
     return min(0.6, 0.49 + 0.06 * (n - 12) / 88)
 
 
