@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +25,8 @@ from scipy.spatial import cKDTree
 
 from swarmlink.errors import ParameterError
 from swarmlink.laws.contour import Contour
+
+_Z = TypeVar("_Z", np.ndarray, complex)  # a swarm's positions, or one unit's
 
 #: Smallest gap |d_ij| − d_0 the inter-member law sees, metres (regularisation, see module doc).
 GAP_MIN_M = 1e-3
@@ -101,19 +104,12 @@ def contour_kernel(
 
 
 def attraction(
-    z: npt.ArrayLike,
-    contour: Contour,
-    k_a: float,
-    inside: np.ndarray | None = None,
-    *,
-    toward: complex | None = None,
+    z: npt.ArrayLike, contour: Contour, k_a: float, inside: np.ndarray | None = None
 ) -> np.ndarray:
     """F_a = k_a (1 − n(γ, z_i)) ∮ (z − z_i)|dz| = k_a (1 − n) l(γ)(z_c − z_i) (3.1.8).
 
     The integral has this closed form exactly under the contour's quadrature. ``inside`` is n(γ, z_i)
-    (computed if not given); pass all-zeros for stage 1's always-on F_A1 (4.2.11). ``toward`` moves
-    the attraction centre from z_c to another point (the stage-1 circle's centre, see
-    :attr:`Contour.stage1_circle`).
+    (computed if not given). Stage 1's always-on F_A1 is :func:`stage1_attraction`.
 
     Where z_c is not well inside γ (a C or U shape: :attr:`Contour.centroid_well_inside`), a pull
     toward z_c would hold a unit outside; the law is then :func:`nearest_point_attraction`.
@@ -121,10 +117,16 @@ def attraction(
     z = _check_z(z)
     k_a = _check_weight(k_a, "k_a")
     n = contour.winding_number(z) if inside is None else np.asarray(inside)
-    if toward is None and not contour.centroid_well_inside:
+    if not contour.centroid_well_inside:
         return nearest_point_attraction(z, contour, k_a, n)
-    centre = contour.centroid if toward is None else complex(toward)
-    return k_a * (1 - n) * contour.length * (centre - z)
+    return k_a * (1 - n) * contour.length * (contour.centroid - z)
+
+
+def stage1_attraction(z: _Z, contour: Contour, k_A1: float, centre: complex) -> _Z:
+    """F_A1 = k_A1 l(γ)(c − z_i) (4.2.11): 3.1.8's closed form with n = 0, always on, toward the
+    stage-1 circle's centre c (:attr:`Contour.stage1_circle`). On an array or on one unit's
+    point (an agent's tick); positions and weight checked by the caller (the formation's)."""
+    return k_A1 * contour.length * (centre - z)
 
 
 def nearest_point_attraction(

@@ -382,10 +382,8 @@ class Formation:
 
     @staticmethod
     def _stage1_pull(area: Area, zi: _Z) -> _Z:
-        """F_A1 toward the stage-1 circle's centre, always on (4.2.11): :func:`forces.attraction`
-        toward it with n = 0, its closed form k_A1 l(γ) (z_s − z_i), on an array or one point."""
-        centre, _ = area.circle
-        return area.params.k_A1 * area.contour.length * (centre - zi)
+        """F_A1 toward the stage-1 circle's centre, always on (4.2.11), on an array or one point."""
+        return forces.stage1_attraction(zi, area.contour, area.params.k_A1, area.circle[0])
 
     @staticmethod
     def _stage2_forces(area: Area, zi: np.ndarray) -> np.ndarray:

@@ -217,9 +217,7 @@ def test_a_c_shape_pulls_a_unit_in_the_mouth_into_the_nearest_arm():
     assert f[1].imag > 0 and abs(f[1].real) < 1e-6 * abs(f[1])  # north, into the north arm
     assert f[2].real < 0  # from the centroid (outside): west, into the spine
     # the thesis' law would hold the centroid unit where it is, and pull the others to it
-    assert forces.attraction(
-        z[2:], C_SHAPE, 1.0, np.zeros(1), toward=C_SHAPE.centroid
-    )[0] == 0  # fmt: skip
+    assert forces.stage1_attraction(z[2:], C_SHAPE, 1.0, C_SHAPE.centroid)[0] == 0
 
 
 def test_a_unit_outside_a_c_shape_reaches_it_under_the_stage_2_attraction():
