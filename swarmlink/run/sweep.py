@@ -252,8 +252,8 @@ def _dispatch(src: Source, todo: list[Job], out: Path, workers: int | None,
             job = futures[fut]
             try:
                 row = fut.result()
-            except Exception as err:  # the worker or the scheduler died (KilledWorker, lost
-                row = lost_row(job, out, err)  # connection)
+            except Exception as err:  # the worker or the scheduler died (KilledWorker, ...)
+                row = lost_row(job, out, err)
             rows[job.run_id] = row
             res.ran += 1
             bar.update(1)
