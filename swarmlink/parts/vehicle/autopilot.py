@@ -292,7 +292,7 @@ class Autopilot:
         self._setpoint: Setpoint | None = None
         self._setpoint_s = -math.inf
         self._held = False  # a station's target: it stands until replaced, no timeout
-        self._failsafe_centre: tuple[float, float] | None = None
+        self._failsafe: PositionSetpoint | None = None  # the orbit where the failsafe began
         self._final_course: float | None = None  # set while on the final glide
         self._glide_slope = 0.0  # sink ÷ ground speed, low-passed (the phugoid is not the glide)
         self._i = _Integrators()
@@ -316,7 +316,7 @@ class Autopilot:
         self._setpoint = setpoint
         self._setpoint_s = now_s
         self._held = held
-        self._failsafe_centre = None
+        self._failsafe = None
 
     def release(self) -> None:
         """Drop a held target: the next setpoint flies, and without one the failsafe begins."""
@@ -362,10 +362,11 @@ class Autopilot:
         self._glide_slope += min(dt_s / g.glide_slope_tau_s, 1.0) * (slope - self._glide_slope)
         sp = self._setpoint
         if mode is Mode.FAILSAFE:
-            if self._failsafe_centre is None:
-                self._failsafe_centre = (s.north_m, s.east_m)
+            if self._failsafe is None:  # made once: a frozen dataclass costs 2 µs per update
+                self._failsafe = PositionSetpoint(s.north_m, s.east_m, radius_m=None,
+                                                  clockwise=True)
                 self._final_course = None
-            sp = PositionSetpoint(*self._failsafe_centre, radius_m=None, clockwise=True)
+            sp = self._failsafe
         assert sp is not None
         if isinstance(sp, PositionSetpoint) and self.final_glide and self._final_glide_due(s, sp):
             bank, pitch = self._final_glide(s, sp)
