@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -57,6 +59,17 @@ def test_udp_binds_loopback_by_default_with_an_os_chosen_port() -> None:
     with UdpTransport() as t:
         host, port = t.local_address
         assert host == "127.0.0.1" and port > 0
+
+
+def test_udp_asks_the_kernel_for_the_receive_buffer_it_is_given() -> None:
+    """SO_RCVBUF as asked, within the kernel's cap (Linux: net.core.rmem_max; it reports twice
+    what it grants, its own bookkeeping included); a buffer of no bytes is refused."""
+    asked = 1 << 21
+    cap = int(Path("/proc/sys/net/core/rmem_max").read_text())
+    with UdpTransport(receive_buffer_bytes=asked) as t:
+        assert t._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) >= min(asked, cap)
+    with pytest.raises(ParameterError, match="receive_buffer_bytes"):
+        UdpTransport(receive_buffer_bytes=0)
 
 
 def test_memory_datagram_to_a_gone_peer_vanishes_as_on_udp() -> None:

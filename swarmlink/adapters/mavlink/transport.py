@@ -116,13 +116,20 @@ class Transport(ABC):
 
 
 class UdpTransport(Transport):
-    """A UDP socket; ``port=0`` lets the OS choose (read it back from ``local_address``)."""
+    """A UDP socket; ``port=0`` lets the OS choose (read it back from ``local_address``).
+    ``receive_buffer_bytes``: the socket's receive buffer (SO_RCVBUF), for a reader that lets
+    datagrams wait between its polls; the kernel caps it (Linux: ``net.core.rmem_max``)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 0):
+    def __init__(self, host: str = "127.0.0.1", port: int = 0,
+                 receive_buffer_bytes: int | None = None):
         super().__init__()
         if not 0 <= port <= 65535:
             raise ParameterError(f"port must be in 0..65535, got {port!r}")
+        if receive_buffer_bytes is not None and receive_buffer_bytes <= 0:
+            raise ParameterError(f"receive_buffer_bytes must be > 0, got {receive_buffer_bytes!r}")
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if receive_buffer_bytes is not None:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
         try:
             self._sock.bind((host, port))
         except OSError as err:
