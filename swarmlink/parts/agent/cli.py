@@ -23,7 +23,7 @@ from swarmlink.adapters.can.bus import open_bus
 from swarmlink.adapters.contracts import AgentTrackWriter, write_json
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.agent.config import AgentConfig
-from swarmlink.parts.agent.loop import NO_FIX_WAIT_S, AgentLoop
+from swarmlink.parts.agent.loop import NO_FIX_WAIT_S, SWARM_RECEIVE_BUFFER_BYTES, AgentLoop
 from swarmlink.parts.agent.node import Agent
 from swarmlink.parts.clock import FollowClock, WallClock
 from swarmlink.parts.daemon import run_daemon
@@ -62,7 +62,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         nonlocal tracks
         scn = scenario_from(args)
         agent = Agent(AgentConfig.from_scenario(scn, args.unit))
-        vehicle, swarm = UdpTransport(), UdpTransport()
+        vehicle = UdpTransport()
+        swarm = UdpTransport(receive_buffer_bytes=SWARM_RECEIVE_BUFFER_BYTES)
         bus = open_bus(args.bus, receive=()) if args.bus else None  # it only sends
         tracks = AgentTrackWriter(Path(args.tracks)) if args.tracks else None
         loop = AgentLoop(agent, vehicle, args.vehicle, swarm, args.hub, bus,

@@ -8,6 +8,12 @@ that comes late is followed by the next a period later, not at once. A dead bus 
 controller: the radio's position just stops going out. Datagrams on the vehicle link that do not
 come from the vehicle's address are dropped and counted (``vehicle_foreign``): a forged
 EXTENDED_SYS_STATE must not land the unit, a forged position must not move its clock.
+
+Between polls it blocks on its vehicle link alone: the swarm's datagrams wait in their socket
+(:data:`SWARM_RECEIVE_BUFFER_BYTES`) and are all read at the next poll, which comes with the
+vehicle's next report or the tick, as fast mode reads them once a step. The controller uses
+them only at its tick; woken by each of them instead (ten per peer and second), the agents of a
+50-unit sitl run took 0.84–0.88 of a core, against 0.66–0.72 so (``bench/max_n.py``).
 """
 
 from __future__ import annotations
@@ -27,6 +33,10 @@ from swarmlink.parts.ratelog import RateLimitedLog
 log = logging.getLogger(__name__)
 
 MAX_DRAIN = 256  # datagrams read per transport and poll: a flood cannot starve the controller
+#: the swarm link's receive buffer (the agent CLI's): Linux's default 208 kB holds 256 small
+#: datagrams, two polls' worth of a 100-unit swarm's relays; asked for this, Linux grants twice
+#: it within net.core.rmem_max (4 MiB here): 5 000 positions
+SWARM_RECEIVE_BUFFER_BYTES = 1 << 21
 HELLO_PERIOD_S = 1.0  # base-clock s between heartbeats to the vehicle, which streams to its peers
 NO_FIX_WAIT_S = 0.05  # real s between polls until the vehicle's first fix gives us a clock
 TICK_TOLERANCE_S = 1e-6  # a tick due within this is due now (the clock counts whole ms)
@@ -109,7 +119,9 @@ class AgentLoop:
                 "bad_signature": bad_sig}
 
     def wait(self, timeout_s: float) -> None:
-        wait_readable([self.vehicle, self.swarm], timeout_s)
+        """Until the vehicle says something or ``timeout_s`` passes; the swarm's datagrams wait
+        for the next poll (the module's docstring says why)."""
+        wait_readable([self.vehicle], timeout_s)
 
     def close(self) -> None:
         if self.bus is not None:

@@ -12,7 +12,7 @@ from swarmlink.adapters.contracts import SetpointKind, TickRecord
 from swarmlink.adapters.mavlink.codec import Encoder, mavlink
 from swarmlink.adapters.mavlink.transport import UdpTransport
 from swarmlink.parts.agent.config import AgentConfig
-from swarmlink.parts.agent.loop import AgentLoop
+from swarmlink.parts.agent.loop import MAX_DRAIN, SWARM_RECEIVE_BUFFER_BYTES, AgentLoop
 from swarmlink.parts.agent.node import Agent
 from swarmlink.parts.clock import FollowClock, StepClock, WallClock
 from swarmlink.run.build import release_states
@@ -80,6 +80,36 @@ def test_a_dead_bus_does_not_stop_the_controller(position_datagram):
             loop.poll()
         assert loop.bus is None and loop.agent.own is not None
         assert loop.agent.endpoint.last_setpoint is not None
+    loop.close()
+
+
+def test_the_swarms_datagrams_wait_for_the_next_poll_and_none_is_lost(position_datagram):
+    """Between polls the loop blocks on its vehicle alone: a peer's datagram does not end the
+    wait, the vehicle's does; the peers' datagrams that came meanwhile are all read at the polls
+    that follow, none dropped (the agent CLI's swarm buffer)."""
+    clock = StepClock()
+    vehicle, swarm = UdpTransport(), UdpTransport(receive_buffer_bytes=SWARM_RECEIVE_BUFFER_BYTES)
+    with UdpTransport() as fake_vehicle, UdpTransport() as hub:
+        loop = AgentLoop(Agent(AgentConfig.from_scenario(SCN, 0)), vehicle,
+                         fake_vehicle.local_address, swarm, hub.local_address, None,
+                         FollowClock(clock))
+        hub.send(position_datagram(2, -700.0, 0.0, t_ms=0), swarm.local_address)
+        t0 = time.monotonic()
+        loop.wait(0.5)
+        assert time.monotonic() - t0 >= 0.4  # the peer's datagram waits in its socket
+        fake_vehicle.send(position_datagram(1, -800.0, 0.0, t_ms=100), vehicle.local_address)
+        t0 = time.monotonic()
+        loop.wait(WAIT_S)
+        assert time.monotonic() - t0 < WAIT_S / 2  # the vehicle's ends the wait
+        sent = 1 + 2 * MAX_DRAIN  # more than one poll reads
+        for k in range(1, sent):
+            hub.send(position_datagram(2, -700.0 + k, 0.0, t_ms=100 * k), swarm.local_address)
+        parser = loop.agent.endpoint.swarm_parser
+        end = time.monotonic() + WAIT_S
+        while parser.accepted < sent and time.monotonic() < end:
+            loop.poll()
+        assert parser.accepted == sent and parser.rejected == 0
+        assert loop.agent.controller.peers[1].time_boot_ms == 100 * (sent - 1)  # the last one
     loop.close()
 
 
