@@ -12,7 +12,7 @@ EXTENDED_SYS_STATE must not land the unit, a forged position must not move its c
 Between polls it blocks on its vehicle link alone: the swarm's datagrams wait in their socket
 (:data:`SWARM_RECEIVE_BUFFER_BYTES`) and are all read at the next poll, which comes with the
 vehicle's next report or the tick, as fast mode reads them once a step. The controller uses
-them only at its tick; woken by each of them instead (ten per peer and second), the agents of a
+them only at its tick; woken by each of them instead (five per peer and second), the agents of a
 50-unit sitl run took 0.84–0.88 of a core, against 0.66–0.72 so (``bench/max_n.py``).
 """
 
