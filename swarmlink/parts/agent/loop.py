@@ -34,8 +34,9 @@ log = logging.getLogger(__name__)
 
 MAX_DRAIN = 256  # datagrams read per transport and poll: a flood cannot starve the controller
 #: the swarm link's receive buffer (the agent CLI's): Linux's default 208 kB holds 256 small
-#: datagrams, two polls' worth of a 100-unit swarm's relays; asked for this, Linux grants twice
-#: it within net.core.rmem_max (4 MiB here): 5 000 positions
+#: datagrams, half a second of a 100-unit swarm's relays at speedup 1 (five per peer and second),
+#: a stall's worth; asked for this, Linux grants twice it within net.core.rmem_max (4 MiB here):
+#: 5 000, ten seconds of them
 SWARM_RECEIVE_BUFFER_BYTES = 1 << 21
 HELLO_PERIOD_S = 1.0  # base-clock s between heartbeats to the vehicle, which streams to its peers
 NO_FIX_WAIT_S = 0.05  # real s between polls until the vehicle's first fix gives us a clock
