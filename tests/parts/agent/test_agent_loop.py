@@ -11,8 +11,9 @@ from swarmlink.adapters.can.bus import MemoryCanNetwork
 from swarmlink.adapters.contracts import SetpointKind, TickRecord
 from swarmlink.adapters.mavlink.codec import Encoder, mavlink
 from swarmlink.adapters.mavlink.transport import UdpTransport
+from swarmlink.parts.agent import loop as agent_loop
 from swarmlink.parts.agent.config import AgentConfig
-from swarmlink.parts.agent.loop import MAX_DRAIN, SWARM_RECEIVE_BUFFER_BYTES, AgentLoop
+from swarmlink.parts.agent.loop import SWARM_RECEIVE_BUFFER_BYTES, AgentLoop
 from swarmlink.parts.agent.node import Agent
 from swarmlink.parts.clock import FollowClock, StepClock, WallClock
 from swarmlink.run.build import release_states
@@ -83,10 +84,13 @@ def test_a_dead_bus_does_not_stop_the_controller(position_datagram):
     loop.close()
 
 
-def test_the_swarms_datagrams_wait_for_the_next_poll_and_none_is_lost(position_datagram):
+def test_the_swarms_datagrams_wait_for_the_next_poll_and_none_is_lost(position_datagram,
+                                                                      monkeypatch):
     """Between polls the loop blocks on its vehicle alone: a peer's datagram does not end the
-    wait, the vehicle's does; the peers' datagrams that came meanwhile are all read at the polls
-    that follow, none dropped (the agent CLI's swarm buffer)."""
+    wait, the vehicle's does; the peers' datagrams that came meanwhile are all read by the polls
+    that follow, none dropped. Each poll reads at most MAX_DRAIN of them (64 here, so that more
+    than one poll reads 200, which even a 208 kB buffer capped by net.core.rmem_max holds)."""
+    monkeypatch.setattr(agent_loop, "MAX_DRAIN", 64)
     clock = StepClock()
     vehicle, swarm = UdpTransport(), UdpTransport(receive_buffer_bytes=SWARM_RECEIVE_BUFFER_BYTES)
     with UdpTransport() as fake_vehicle, UdpTransport() as hub:
@@ -101,14 +105,16 @@ def test_the_swarms_datagrams_wait_for_the_next_poll_and_none_is_lost(position_d
         t0 = time.monotonic()
         loop.wait(WAIT_S)
         assert time.monotonic() - t0 < WAIT_S / 2  # the vehicle's ends the wait
-        sent = 1 + 2 * MAX_DRAIN  # more than one poll reads
+        sent = 200
         for k in range(1, sent):
             hub.send(position_datagram(2, -700.0 + k, 0.0, t_ms=100 * k), swarm.local_address)
         parser = loop.agent.endpoint.swarm_parser
         end = time.monotonic() + WAIT_S
+        polls = 0
         while parser.accepted < sent and time.monotonic() < end:
             loop.poll()
-        assert parser.accepted == sent and parser.rejected == 0
+            polls += 1
+        assert parser.accepted == sent and parser.rejected == 0 and polls >= 3
         assert loop.agent.controller.peers[1].time_boot_ms == 100 * (sent - 1)  # the last one
     loop.close()
 
