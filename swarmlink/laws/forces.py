@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from swarmlink.errors import ParameterError
 from swarmlink.laws.contour import Contour
 
-_Z = TypeVar("_Z", np.ndarray, complex)  # a swarm's positions, or one unit's
+Positions = TypeVar("Positions", np.ndarray, complex)  # a swarm's positions, or one unit's
 
 #: Smallest gap |d_ij| − d_0 the inter-member law sees, metres (regularisation, see module doc).
 GAP_MIN_M = 1e-3
@@ -122,7 +122,8 @@ def attraction(
     return k_a * (1 - n) * contour.length * (contour.centroid - z)
 
 
-def stage1_attraction(z: _Z, contour: Contour, k_A1: float, centre: complex) -> _Z:
+def stage1_attraction(z: Positions, contour: Contour, k_A1: float,
+                      centre: complex) -> Positions:
     """F_A1 = k_A1 l(γ)(c − z_i) (4.2.11): 3.1.8's closed form with n = 0, always on, toward the
     stage-1 circle's centre c (:attr:`Contour.stage1_circle`). On an array or on one unit's
     point (an agent's tick); positions and weight checked by the caller (the formation's)."""

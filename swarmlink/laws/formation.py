@@ -23,7 +23,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from enum import IntEnum, StrEnum
-from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -31,8 +30,7 @@ import numpy.typing as npt
 from swarmlink.errors import ParameterError
 from swarmlink.laws import forces
 from swarmlink.laws.contour import Contour
-
-_Z = TypeVar("_Z", np.ndarray, complex)  # a swarm's positions, or one unit's
+from swarmlink.laws.forces import Positions
 
 
 class Stage(IntEnum):
@@ -381,7 +379,7 @@ class Formation:
         return out
 
     @staticmethod
-    def _stage1_pull(area: Area, zi: _Z) -> _Z:
+    def _stage1_pull(area: Area, zi: Positions) -> Positions:
         """F_A1 toward the stage-1 circle's centre, always on (4.2.11), on an array or one point."""
         return forces.stage1_attraction(zi, area.contour, area.params.k_A1, area.circle[0])
 
@@ -437,7 +435,8 @@ def _finite(view: Sequence[complex], j: int) -> complex:
     return z
 
 
-def integrate(z: _Z, v: _Z, u: _Z, m: float | np.ndarray, dt_s: float) -> tuple[_Z, _Z]:
+def integrate(z: Positions, v: Positions, u: Positions, m: float | np.ndarray,
+              dt_s: float) -> tuple[Positions, Positions]:
     """One step of m z̈ = u (3.1.2) by semi-implicit (symplectic) Euler: v += u/m·dt, then z += v·dt.
 
     First order, but it keeps the damped oscillator's energy decay right; stable while
