@@ -11,9 +11,11 @@ EXTENDED_SYS_STATE must not land the unit, a forged position must not move its c
 
 Between polls it blocks on its vehicle link alone: the swarm's datagrams wait in their socket
 (:data:`SWARM_RECEIVE_BUFFER_BYTES`) and are all read at the next poll, which comes with the
-vehicle's next report or the tick, as fast mode reads them once a step. The controller uses
-them only at its tick; woken by each of them instead (five per peer and second), the agents of a
-50-unit sitl run took 0.84–0.88 of a core, against 0.66–0.72 so (``bench/max_n.py``).
+vehicle's next report or the tick, as fast mode reads them once a step; while a poll's
+:data:`MAX_DRAIN` leaves more waiting, the next poll comes at once (a flood still gets a busy
+reader). The controller uses them only at its tick; woken by each of them instead (five per
+peer and second), the agents of a 50-unit sitl run took 0.84–0.88 of a core, against 0.66–0.72
+so (``bench/max_n.py``).
 """
 
 from __future__ import annotations
@@ -81,17 +83,19 @@ class AgentLoop:
             agent.on_vehicle(data, clock.now_s())
             if agent.own is not None:
                 clock.heard(agent.own.time_boot_ms / 1000.0)
-        for data, _ in self.swarm.drain(MAX_DRAIN):
+        swarm = self.swarm.drain(MAX_DRAIN)
+        for data, _ in swarm:
             agent.on_swarm(data, clock.now_s())
+        backlog = len(swarm) == MAX_DRAIN  # more may wait: poll again at once, not at the tick
         if agent.own is None:  # no fix, no clock to tick on: block on the sockets, do not spin
-            return NO_FIX_WAIT_S
+            return 0.0 if backlog else NO_FIX_WAIT_S
         now = clock.now_s()
         if now + TICK_TOLERANCE_S >= self._next_tick_s:
             self._next_tick_s += agent.cfg.dt_s
             if self._next_tick_s <= now + TICK_TOLERANCE_S:
                 self._next_tick_s = now + agent.cfg.dt_s
             self._send(agent.tick(now))
-        return clock.real_s_until(self._next_tick_s)
+        return 0.0 if backlog else clock.real_s_until(self._next_tick_s)
 
     def _send(self, out: TickOutput) -> None:
         for data in out.to_vehicle:

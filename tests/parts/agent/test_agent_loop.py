@@ -88,8 +88,9 @@ def test_the_swarms_datagrams_wait_for_the_next_poll_and_none_is_lost(position_d
                                                                       monkeypatch):
     """Between polls the loop blocks on its vehicle alone: a peer's datagram does not end the
     wait, the vehicle's does; the peers' datagrams that came meanwhile are all read by the polls
-    that follow, none dropped. Each poll reads at most MAX_DRAIN of them (64 here, so that more
-    than one poll reads 200, which even a 208 kB buffer capped by net.core.rmem_max holds)."""
+    that follow, none dropped, the next poll at once while one leaves some behind. Each poll
+    reads at most MAX_DRAIN of them (64 here, so that more than one poll reads 200, which even a
+    208 kB buffer capped by net.core.rmem_max holds)."""
     monkeypatch.setattr(agent_loop, "MAX_DRAIN", 64)
     clock = StepClock()
     vehicle, swarm = UdpTransport(), UdpTransport(receive_buffer_bytes=SWARM_RECEIVE_BUFFER_BYTES)
@@ -110,11 +111,11 @@ def test_the_swarms_datagrams_wait_for_the_next_poll_and_none_is_lost(position_d
             hub.send(position_datagram(2, -700.0 + k, 0.0, t_ms=100 * k), swarm.local_address)
         parser = loop.agent.endpoint.swarm_parser
         end = time.monotonic() + WAIT_S
-        polls = 0
+        waits = []  # what each poll says to wait: nothing while a full drain left more behind
         while parser.accepted < sent and time.monotonic() < end:
-            loop.poll()
-            polls += 1
-        assert parser.accepted == sent and parser.rejected == 0 and polls >= 3
+            waits.append(loop.poll())
+        assert parser.accepted == sent and parser.rejected == 0
+        assert len(waits) == 4 and waits[:3] == [0.0] * 3 and waits[3] > 0.0  # 64, 64, 64, 8
         assert loop.agent.controller.peers[1].time_boot_ms == 100 * (sent - 1)  # the last one
     loop.close()
 
